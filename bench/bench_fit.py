@@ -1,0 +1,119 @@
+"""Benchmark of kind selection and articulation accuracy on synthetic teaching tracks.
+
+Tracks sampled every 300 ms, 5 mm Gaussian position noise per axis, 10 % gross outliers
+(5–20 cm), with the approach, insertion, release and return around the handling phase — see
+imfurn.synthetic.  Seeded: the same command prints the same table.
+
+    python bench/bench_fit.py [--n 100] [--seed 0]
+
+Modes: how much the fitter is told besides positions.
+  orientations   hand orientations too (what forward kinematics gives a teaching session)
+  approach       the approach direction given
+  gripper        orientations and the gripper signal
+  positions      positions alone (approach inferred from the insertion)
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import imfurn
+from imfurn.errors import NoKindFits
+from imfurn.geometry import axis_angle_to
+from imfurn.synthetic import synthetic_track
+
+KINDS = ("drawer", "sliding_door", "rotating_door")
+MODES = ("orientations", "approach", "gripper", "positions")
+
+
+def run(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
+    rng = np.random.default_rng([seed, KINDS.index(kind)])
+    right, dir_err, hinge_err, radius_err, start_err, stop_err, times = 0, [], [], [], [], [], []
+    for _ in range(n):
+        st = synthetic_track(kind, rng)
+        kw: dict = {"times": st.times}
+        if mode in ("orientations", "gripper"):
+            kw["orientations"] = st.orientations
+        if mode == "approach":
+            kw["approach"] = st.approach
+        if mode == "gripper":
+            kw["gripper"] = st.gripper
+        t0 = time.perf_counter()
+        try:
+            an = imfurn.analyse_track(st.positions, **kw)
+        except NoKindFits:
+            times.append(time.perf_counter() - t0)
+            continue
+        times.append(time.perf_counter() - t0)
+        a, t = an.articulation, st.truth
+        if a.kind != kind:
+            continue
+        right += 1
+        (s, e), (ts, te) = an.phases.handle, st.phases.handle
+        start_err.append(abs(s - ts))
+        stop_err.append(abs(e - te))
+        if t.joint_type == "prismatic":
+            dir_err.append(np.degrees(axis_angle_to(a.axis, t.axis)))
+        else:
+            d = a.origin - t.origin
+            d -= (d @ t.axis) * t.axis
+            hinge_err.append(np.linalg.norm(d))
+            radius_err.append(abs(float(a.radius) - float(st.radius)))
+
+    def med(x: list[float], scale: float = 1.0) -> float:
+        return float(np.median(x)) * scale if x else float("nan")
+
+    return {
+        "right": 100.0 * right / n,
+        "dir": med(dir_err),
+        "hinge": med(hinge_err, 1000),
+        "radius": med(radius_err, 1000),
+        "bound": 100.0 * float(np.mean(np.r_[start_err, stop_err] <= 1)) if start_err else 0,
+        "ms": med(times, 1000),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=100, help="cases per kind and mode")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"{args.n} synthetic tracks per kind and mode, seed {args.seed}\n")
+    print(
+        "| mode | kind | right kind % | line dir. err. median (°) | hinge err. median (mm) "
+        "| radius err. median (mm) | handling bounds ±1 sample % | time median (ms) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for mode in MODES:
+        for kind in KINDS:
+            r = run(kind, mode, args.n, args.seed)
+            print(
+                f"| {mode} | {kind} | {r['right']:.0f} | {r['dir']:.2f} | {r['hinge']:.1f} "
+                f"| {r['radius']:.1f} | {r['bound']:.0f} | {r['ms']:.1f} |"
+            )
+
+    # the speed figure of the issue: fitting 300 samples of a handling phase
+    rng = np.random.default_rng(args.seed)
+    print("\n| track | samples | fit time median (ms) | p90 (ms) |\n|---|---|---|---|")
+    for kind, free in (("drawer", False), ("rotating_door", False), ("rotating_door", True)):
+        st = synthetic_track(
+            kind, rng, period=0.3 * (40 if not free else 60) / 300, free_motion=free
+        )
+        P = st.positions[:300]
+        ts = []
+        for _ in range(30):
+            t0 = time.perf_counter()
+            imfurn.fit_track(P)
+            ts.append(time.perf_counter() - t0)
+        label = f"{kind} {'teaching session' if free else 'handling only'}"
+        print(
+            f"| {label} | {len(P)} | {np.median(ts) * 1000:.1f} | "
+            f"{np.percentile(ts, 90) * 1000:.1f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

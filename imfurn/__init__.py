@@ -1,0 +1,36 @@
+"""imfurn: learn to open furniture from one direct-teaching demonstration and plan the
+whole-body motion of a mobile manipulator to open it (the IM-model).
+
+Public API::
+
+    imfurn.kinds()              # kind name -> KindInfo, from the installed plugins
+    imfurn.fit_track(positions, up=..., approach=...)   # -> Articulation
+    imfurn.errors               # ImfurnError and its subclasses
+"""
+
+from __future__ import annotations
+
+from imfurn import errors
+from imfurn.models import Articulation, IMModel, KindInfo
+from imfurn.plugins import default_registry, get_plugin_manager
+from imfurn.teaching import analyse_track, fit_track
+
+__version__ = "0.1.0"
+
+
+def kinds() -> dict[str, KindInfo]:
+    """Kind name → :class:`KindInfo` for every kind of every installed, healthy plugin."""
+    return default_registry().kinds()
+
+
+__all__ = [
+    "Articulation",
+    "IMModel",
+    "KindInfo",
+    "analyse_track",
+    "errors",
+    "fit_track",
+    "get_plugin_manager",
+    "kinds",
+    "__version__",
+]

@@ -1,0 +1,179 @@
+"""The ``imfurn`` command.
+
+Exit codes: 0 success, 1 a furniture motion no kind explains (``fit-track``), 2 bad input (one
+line on stderr saying what and where).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from imfurn.errors import ImfurnError, InputError, NoKindFits
+
+EXIT_OK = 0
+EXIT_NO_KIND = 1
+EXIT_BAD_INPUT = 2
+
+Command = Callable[[argparse.Namespace], int]
+_COMMANDS: dict[str, Command] = {}
+
+
+def _vector(text: str) -> tuple[float, float, float]:
+    """``X,Y,Z`` on the command line."""
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z numbers, got {text!r}") from None
+    if len(parts) != 3 or not np.all(np.isfinite(parts)):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z, got {text!r}")
+    return parts[0], parts[1], parts[2]
+
+
+def command(name: str) -> Callable[[Command], Command]:
+    """Register a sub-command handler."""
+
+    def deco(fn: Command) -> Command:
+        _COMMANDS[name] = fn
+        return fn
+
+    return deco
+
+
+# ----------------------------------------------------------------------------- plugins
+
+
+@command("plugins")
+def _plugins(args: argparse.Namespace) -> int:
+    from imfurn.plugins import default_registry
+
+    reg = default_registry()
+    statuses = reg.statuses()
+    if args.json:
+        print(json.dumps([s.__dict__ for s in statuses], indent=2))
+        return EXIT_OK
+    if not statuses:
+        print("no imfurn plugins installed (entry-point group 'imfurn')")
+        return EXIT_OK
+    rows = [("plugin", "version", "kinds", "status")]
+    for s in statuses:
+        status = s.status if not s.reason else f"{s.status}: {s.reason}"
+        rows.append((s.name, s.version or "-", ", ".join(s.kinds) or "-", status))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:3], widths, strict=True)) + "  " + r[3])
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------- fit-track
+
+
+@command("fit-track")
+def _fit_track(args: argparse.Namespace) -> int:
+    from imfurn.io.tracks import read_track
+    from imfurn.teaching import analyse_track
+
+    tf = read_track(args.file)
+    try:
+        an = analyse_track(
+            tf.positions,
+            times=tf.times,
+            orientations=tf.orientations,
+            up=args.up,
+            approach=args.approach,
+            kind=args.kind,
+            source=str(args.file),
+        )
+    except NoKindFits as exc:
+        print(f"imfurn: {args.file}: {exc}", file=sys.stderr)
+        return EXIT_NO_KIND
+    art = an.articulation
+    if args.json:
+        print(art.model_dump_json(indent=2))
+        return EXIT_OK
+    unit = "m" if art.joint_type == "prismatic" else "deg"
+    lo, hi = art.q_range
+    if unit == "deg":
+        lo, hi = np.degrees(lo), np.degrees(hi)
+    print(f"kind        {art.kind} ({art.joint_type})")
+    print(f"axis        {_fmt(art.axis)}")
+    print(f"origin      {_fmt(art.origin)} m")
+    if art.radius is not None:
+        print(f"radius      {art.radius:.3f} m")
+    for key, value in art.params.items():
+        print(f"{key:<11} {value:.1f}" if isinstance(value, float) else f"{key:<11} {value}")
+    print(f"range       {lo:.3f} .. {hi:.3f} {unit}")
+    print(
+        f"fit         rms {art.rms * 1000:.1f} mm, {art.n_inliers}/{art.n_samples} inliers, "
+        f"BIC {art.bic:.1f}"
+    )
+    a, b = an.phases.handle
+    print(
+        f"handling    samples {a}..{b - 1} of {len(tf.positions)}; "
+        f"approach direction {an.approach_source}"
+    )
+    others = [c for c in an.candidates if c.kind != art.kind]
+    for c in others:
+        why = c.reason or f"score {c.score - an.candidates[0].score:+.1f} worse"
+        print(f"not {c.kind:<14} {why}")
+    return EXIT_OK
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:+.3f}" for x in v) + ")"
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``imfurn`` command."""
+    from imfurn import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="imfurn",
+        description="Learn to open furniture from one demonstration (IM-model).",
+    )
+    parser.add_argument("--version", action="version", version=f"imfurn {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("plugins", help="list the furniture-kind plugins and their status")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("fit-track", help="fit a hand track (CSV / text) and print its kind")
+    p.add_argument("file", help="columns x y z [qx qy qz qw], optional header, optional t")
+    p.add_argument("--up", type=_vector, default=(0.0, 0.0, 1.0), help="gravity-up X,Y,Z")
+    p.add_argument(
+        "--approach",
+        type=_vector,
+        default=None,
+        help="direction X,Y,Z in which the hand approached the furniture",
+    )
+    p.add_argument("--kind", default=None, help="fit this kind only")
+    p.add_argument("--json", action="store_true", help="print the Articulation as JSON")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``imfurn`` command; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors exit 2 with a message already printed
+        return int(exc.code or 0)
+    try:
+        return _COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"imfurn: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ImfurnError as exc:
+        print(f"imfurn: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,228 @@
+"""Scoring and selecting furniture kinds for a hand track (the core side of the plugin contract).
+
+Plugins fit their primitive and return a :class:`KindFit`; the core turns every fit into an
+:class:`~imfurn.models.Articulation` with statistics computed **the same way for every kind**:
+a Gaussian/uniform mixture likelihood of the perpendicular residuals with one shared noise scale,
+the Bayesian information criterion, and generic sanity checks (enough inliers, small residuals,
+a motion that progresses one way).  Selection: lowest ``BIC - 2 log prior`` among plausible fits.
+
+All positions are in the track's frame (metres); ``up`` is the gravity-up direction there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from imfurn.errors import NoKindFits
+from imfurn.models import Articulation
+
+#: Fraction of samples the likelihood treats as gross outliers.
+OUTLIER_RATE = 0.1
+#: Smallest noise scale used in the likelihood (m): a person's hand and the gripper's compliance
+#: on the handle wobble by several millimetres; smaller deviations are no evidence of curvature.
+MIN_SIGMA = 0.008
+#: Inliers must lie within this many noise scales (and at least MIN_THRESHOLD) of the curve.
+THRESHOLD_SIGMAS = 3.0
+MIN_THRESHOLD = 0.01
+#: Generic plausibility: at least this fraction of inliers, and inlier RMS below this bound.
+MIN_INLIER_FRACTION = 0.6
+MAX_RMS = 0.015
+#: Net progress of q over its path length: a person opening furniture moves one way.
+MIN_PROGRESS = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """The handling phase of a hand track, as a plugin's :func:`imfurn_fit` receives it.
+
+    ``positions`` (N, 3) in metres in the track's frame; ``orientations`` (N, 3, 3) hand rotation
+    matrices or None; ``up`` the unit gravity-up direction; ``approach`` the unit horizontal
+    direction in which the hand approached the board (into the furniture) or None;
+    ``approach_confidence`` 1 when given by the caller, lower when inferred, 0 when unknown;
+    ``noise`` the robust position noise (m); ``threshold`` the inlier distance (m); ``rng`` a
+    seeded generator for sample consensus.
+    """
+
+    positions: np.ndarray
+    up: np.ndarray
+    threshold: float
+    noise: float
+    rng: np.random.Generator
+    times: np.ndarray | None = None
+    orientations: np.ndarray | None = None
+    approach: np.ndarray | None = None
+    approach_confidence: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return len(self.positions)
+
+
+@dataclass
+class KindFit:
+    """What a plugin's fit returns (see :func:`imfurn.hookspecs.imfurn_fit`).
+
+    ``residuals`` (N,) are the distances of every sample from the fitted curve (m); ``q`` (N,)
+    each sample's joint coordinate, 0 at the first sample and growing with the opening; ``scale``
+    converts q to metres of hand travel (1 for prismatic, the radius for revolute).
+    """
+
+    joint_type: str
+    axis: np.ndarray
+    origin: np.ndarray
+    residuals: np.ndarray
+    q: np.ndarray
+    n_params: int
+    radius: float | None = None
+    scale: float = 1.0
+    log_prior: float = 0.0
+    reason: str | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ScoredFit:
+    """A plugin's fit scored by the core: the articulation, the selection score and the reason
+    it was rejected (None if plausible)."""
+
+    kind: str
+    articulation: Articulation
+    score: float
+    reason: str | None
+    inliers: np.ndarray
+
+
+def inlier_threshold(noise: float) -> float:
+    """Inlier distance (m) for a track with robust position noise ``noise``."""
+    return max(THRESHOLD_SIGMAS * noise, MIN_THRESHOLD)
+
+
+def shared_sigma(fits: list[KindFit], noise: float) -> float:
+    """One noise scale for every kind's likelihood: the robust residual scale of the best fit,
+    floored by the track's local noise and :data:`MIN_SIGMA` — so kinds are compared fairly."""
+    scales = [
+        1.4826 * float(np.median(f.residuals)) / 1.1774  # median of a 2D Rayleigh = 1.1774 σ
+        for f in fits
+        if len(f.residuals)
+    ]
+    best = min(scales) if scales else 0.0
+    return max(best, noise, MIN_SIGMA)
+
+
+def effective_fraction(fits: list[KindFit]) -> float:
+    """Fraction of samples that count as independent, from the residuals' lag-1 autocorrelation
+    of the best-fitting kind: a person's hand wobbles smoothly, so neighbouring samples share
+    their error and N samples carry less evidence than N independent ones.  In (0, 1]."""
+    if not fits:
+        return 1.0
+    best = min(fits, key=lambda f: float(np.median(f.residuals)))
+    r = np.asarray(best.residuals, dtype=np.float64)
+    r = r - r.mean()
+    den = float(r @ r)
+    if len(r) < 4 or den <= 0:
+        return 1.0
+    rho = float(np.clip((r[1:] @ r[:-1]) / den, 0.0, 0.95))
+    return (1 - rho) / (1 + rho)
+
+
+def log_likelihood(residuals: np.ndarray, sigma: float, extent: float) -> float:
+    """Log-likelihood of perpendicular residuals under a 2D Gaussian / uniform-disc mixture.
+
+    ``extent`` (m) is the radius of the disc over which outliers are spread.
+    """
+    r2 = np.asarray(residuals) ** 2
+    gauss = (1 - OUTLIER_RATE) * np.exp(-0.5 * r2 / sigma**2) / (2 * np.pi * sigma**2)
+    uniform = OUTLIER_RATE / (np.pi * max(extent, 10 * sigma) ** 2)
+    return float(np.sum(np.log(gauss + uniform)))
+
+
+def progress(q: np.ndarray) -> float:
+    """Net change of ``q`` over its path length (1 = strictly monotone, 0 = back and forth)."""
+    if len(q) < 2:
+        return 0.0
+    path = float(np.sum(np.abs(np.diff(q))))
+    return abs(float(q[-1] - q[0])) / path if path > 0 else 0.0
+
+
+def score_fit(
+    kind: str,
+    fit: KindFit,
+    track: Track,
+    sigma: float,
+    prior_weight: float = 1.0,
+    frame: str = "track",
+    independent: float = 1.0,
+) -> ScoredFit:
+    """Turn a plugin's :class:`KindFit` into a scored :class:`Articulation` (core statistics).
+
+    ``independent`` is the fraction of samples counted as independent evidence
+    (:func:`effective_fraction`); it scales the log-likelihood and the BIC's sample count.
+    """
+    r = np.asarray(fit.residuals, dtype=np.float64)
+    q = np.asarray(fit.q, dtype=np.float64)
+    n = track.n
+    inl = r < track.threshold
+    extent = float(np.linalg.norm(np.ptp(track.positions, axis=0))) / 2
+    ll = log_likelihood(r, sigma, extent) * independent
+    bic = fit.n_params * np.log(max(n * independent, 2.0)) - 2 * ll
+    qi = q[inl] if inl.sum() >= 2 else q
+    rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float(np.sqrt(np.mean(r**2)))
+    reason = fit.reason
+    if reason is None:
+        frac = inl.mean()
+        prog = progress(_smooth(qi))
+        if frac < MIN_INLIER_FRACTION:
+            reason = (
+                f"only {frac:.0%} of samples lie within {track.threshold * 1000:.0f} mm of the "
+                f"fitted {fit.joint_type} motion"
+            )
+        elif rms > MAX_RMS:
+            reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
+        elif prog < MIN_PROGRESS:
+            reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
+    art = Articulation(
+        kind=kind,
+        joint_type=fit.joint_type,  # type: ignore[arg-type]
+        frame=frame,
+        axis=fit.axis,
+        origin=fit.origin,
+        radius=fit.radius,
+        q_range=(float(np.min(qi)), float(np.max(qi))),
+        rms=rms,
+        n_samples=n,
+        n_inliers=int(inl.sum()),
+        log_likelihood=ll,
+        n_params=fit.n_params,
+        bic=float(bic),
+        up=track.up,
+        approach=track.approach,
+        params=dict(fit.params),
+    )
+    score = float(bic) - 2.0 * fit.log_prior - 2.0 * np.log(prior_weight)
+    return ScoredFit(kind, art, score, reason, inl)
+
+
+def _smooth(q: np.ndarray, width: int = 3) -> np.ndarray:
+    if len(q) <= width:
+        return q
+    kernel = np.ones(width) / width
+    return np.convolve(q, kernel, mode="valid")
+
+
+def select(scored: list[ScoredFit]) -> ScoredFit:
+    """The plausible fit with the lowest score; :class:`NoKindFits` if there is none."""
+    if not scored:
+        raise NoKindFits("no furniture kind is registered: install a kind plugin")
+    ok = [s for s in scored if s.reason is None]
+    if ok:
+        return min(ok, key=lambda s: s.score)
+    ranked = sorted(scored, key=lambda s: s.score)
+    best = ranked[0]
+    raise NoKindFits(
+        f"no furniture kind explains the motion; best candidate {best.kind!r} was rejected: "
+        f"{best.reason}",
+        [(s.kind, s.reason or "") for s in ranked],
+    )

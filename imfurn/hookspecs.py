@@ -1,0 +1,93 @@
+"""The plugin contract of imfurn: one hook per thing a furniture kind knows.
+
+A *kind* plugin is a plain module (or object) with functions marked ``@hookimpl``, published
+through an entry point in the group ``imfurn``::
+
+    [project.entry-points.imfurn]
+    flap = "imfurn_flap"
+
+The core never names a kind.  It asks every plugin what kinds it knows
+(:func:`imfurn_kinds`), then sends each kind-specific call only to the plugin that declared the
+kind; a plugin therefore answers ``None`` for kinds it does not own.  All arrays are float64
+NumPy arrays, all quantities SI.  Plugins should build on :mod:`imfurn.geometry` (robust line and
+circle fits, motions) and :class:`imfurn.fitting.KindFit`; the core, not the plugin, computes
+likelihoods, information criteria and the generic sanity checks, so every kind is scored alike.
+
+Run the conformance kit :class:`imfurn.testing.KindPluginSuite` in your plugin's tests.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pluggy
+
+if TYPE_CHECKING:  # pragma: no cover - types only
+    import numpy as np
+
+    from imfurn.fitting import KindFit, Track
+    from imfurn.models import Articulation, BoardGeometry, KindInfo
+
+PROJECT = "imfurn"
+
+hookspec = pluggy.HookspecMarker(PROJECT)
+hookimpl = pluggy.HookimplMarker(PROJECT)
+
+
+@hookspec
+def imfurn_kinds() -> list[KindInfo]:
+    """Describe the furniture kinds this plugin provides.
+
+    Return a list of :class:`imfurn.models.KindInfo`: the kind's ``name`` (lower-case
+    identifier, unique across plugins), ``joint_type`` (``"prismatic"`` or ``"revolute"``), a
+    description, examples (Table I of the paper), the motion of the front board in words, and the
+    ``priors`` the plugin uses to reject implausible fits (e.g. ``max_travel``).  Called once when
+    the plugin is loaded; a plugin whose kinds are invalid or clash with an already loaded kind is
+    reported and skipped.
+    """
+
+
+@hookspec(firstresult=True)
+def imfurn_fit(kind: str, track: Track) -> KindFit | None:
+    """Fit the kind's motion primitive to the handling phase of a hand track.
+
+    ``track`` (:class:`imfurn.fitting.Track`) holds the handling-phase hand positions ``(N, 3)``
+    in metres in the track's frame, optional orientations, the gravity-up direction ``up``, the
+    direction ``approach`` in which the hand approached the board (into the furniture, or None if
+    unknown, with ``approach_confidence`` saying how far to trust it), the robust noise scale and
+    a seeded random generator.
+
+    Return a :class:`imfurn.fitting.KindFit`: the articulation parameters (axis, origin, radius),
+    the distance of **every** sample from the fitted curve (``residuals``), each sample's joint
+    coordinate ``q`` (0 at the first handling sample, increasing as the furniture opens), the
+    number of free parameters, a log prior, and ``reason`` — a short sentence saying why the fit is
+    physically implausible for this kind (None when plausible).  Return None if ``kind`` is not
+    one of yours.  Must be robust to outliers (the core's fits use sample consensus).
+    """
+
+
+@hookspec(firstresult=True)
+def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | None:
+    """The rigid displacement ``D(q)`` (4×4) of the front board at joint coordinate ``q``.
+
+    ``D`` is expressed in ``articulation.frame``: a point ``p`` of the board at ``q = 0`` is at
+    ``D(q) @ p`` when the joint is at ``q``.  ``D(0)`` must be the identity and ``D`` continuous
+    in ``q``.  Used to move the grasp along the opening (planning), to predict the board's
+    contour after teaching (perception) and to animate furniture (simulation).  Return None if
+    ``articulation.kind`` is not yours.
+    """
+
+
+@hookspec(firstresult=True)
+def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulation | None:
+    """Ground-truth articulation of a closed board of this kind, in the board's own frame.
+
+    ``board`` (:class:`imfurn.models.BoardGeometry`) gives the board's width and height, the
+    handle's position on it and a ``variant`` taken from ``KindInfo.variants``
+    (e.g. hinge ``"left"`` / ``"right"``).  Board frame: origin at the centre of the
+    closed board's outer face, x its outward normal, z up, y = z × x.  Return an
+    :class:`~imfurn.models.Articulation` with ``frame="board"``, ``origin`` as the kind defines
+    it for a grasp at the handle, and ``q_range`` the mechanism's full range.  Used by the
+    simulator, the benchmarks and the conformance kit to make ground truth.  Return None if
+    ``kind`` is not yours.
+    """

@@ -1,0 +1,268 @@
+"""Segmentation of a hand track into the five phases of Fig. 5 of the paper.
+
+(1) approach, (2) insert into the knob, (3) handle, (4) release, (5) return.  Only (2)–(4)
+enter the IM-model and only (3) feeds the articulation fit.
+
+Cues, strongest first:
+
+* the gripper: closed on the knob during handling (when it was recorded);
+* the kinematic constraint: during handling the hand obeys some kind's primitive — the longest
+  stretch of the track that a registered kind's robust fit explains, moving one way;
+* pauses: a person stops to grasp and to let go; insert and release are the short, slow moves
+  next to the handling phase, within :data:`CONTACT_RADIUS` of where it starts and ends.
+
+Positions are (N, 3) in one frame (metres).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.ndimage import median_filter
+from scipy.signal import savgol_filter
+
+from imfurn.models import Phases
+
+#: Insert and release are the samples within this distance (m) of the grasp / release point.
+CONTACT_RADIUS = 0.05
+#: Largest run of consecutive outliers bridged inside the handling phase.
+MAX_GAP = 3
+#: A handling phase begins and ends within this many samples of a slow one (grasp, release).
+SETTLE = 3
+#: Longest retreat (m) after letting go that still counts as part of the release.
+RETREAT = 0.12
+#: A track without a return is the handling alone: a kind must explain this much of its path.
+MIN_COVERAGE = 0.75
+#: "Slow": below this fraction of the track's median speed.
+SLOW_FRACTION = 0.6
+
+
+def phases_from_handle(positions: np.ndarray, start: int, stop: int) -> Phases:
+    """The five phases around a handling phase ``[start, stop)``.
+
+    Insert: the samples just before ``start`` within :data:`CONTACT_RADIUS` of the grasp point;
+    release: the samples just after ``stop`` within that distance of the release point.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    n = len(P)
+    a = start
+    while a > 0 and np.linalg.norm(P[a - 1] - P[start]) < CONTACT_RADIUS:
+        a -= 1
+    b = stop
+    last = P[stop - 1]
+    while b < n and np.linalg.norm(P[b] - last) < CONTACT_RADIUS:
+        b += 1
+    return Phases(
+        approach=(0, a),
+        insert=(a, start),
+        handle=(start, stop),
+        release=(stop, b),
+        **{"return": (b, n)},
+    )
+
+
+def handle_from_gripper(gripper: np.ndarray) -> tuple[int, int] | None:
+    """``[start, stop)`` of the longest run with the gripper closed, or None if the signal shows
+    no clear closing (less than 5 mm between open and closed)."""
+    g = np.asarray(gripper, dtype=np.float64)
+    if len(g) < 3 or not np.all(np.isfinite(g)):
+        return None
+    lo, hi = np.percentile(g, 5), np.percentile(g, 95)
+    if hi - lo < 0.005:
+        return None
+    closed = g < 0.5 * (lo + hi)
+    runs = _runs(closed)
+    if not runs:
+        return None
+    return max(runs, key=lambda r: r[1] - r[0])
+
+
+def handle_from_constraint(
+    positions: np.ndarray,
+    candidates: Callable[[np.ndarray], list[tuple[np.ndarray, np.ndarray]]],
+    plausible: Callable[[int, int], bool] | None = None,
+    max_checks: int = 6,
+    noise: float = 0.0,
+) -> tuple[int, int]:
+    """``[start, stop)`` of the handling phase from the kinematic constraint and pauses.
+
+    ``candidates(points)`` returns, for every kind, ``(inliers, q)`` of its robust fit to all the
+    points (q in metres of hand travel).  The handling phase is the stretch of inliers (gaps of up
+    to :data:`MAX_GAP` outliers bridged) along which q moves one way the longest distance —
+    among those that ``plausible(start, stop)`` accepts (a full fit of every kind with its prior
+    knowledge), trying the ``max_checks`` longest.  A person grasps and lets go with the hand
+    (nearly) still, so a stretch must begin and end where the hand is slow (or at the track's
+    ends): a constrained-looking piece of a longer, smooth motion is no handling phase.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    n = len(P)
+    slow = slow_samples(P, noise)
+
+    def settled(i: int) -> bool:
+        return (
+            i <= SETTLE
+            or i >= n - 1 - SETTLE
+            or bool(slow[max(0, i - SETTLE) : i + SETTLE + 1].any())
+        )
+
+    def shrink(s: int, e: int) -> tuple[int, int]:
+        """Move the ends of ``[s, e)`` inward to the nearest settled samples."""
+        while s < e - 1 and not settled(s):
+            s += 1
+        while e - 1 > s and not settled(e - 1):
+            e -= 1
+        return s, e
+
+    pieces: dict[tuple[int, int], float] = {}
+    for inliers, q in candidates(P):
+        for a, b in _runs(_bridge(inliers, MAX_GAP)):
+            for s0, e0 in _monotone_pieces(q, a, b, inliers):
+                s, e = shrink(*trim_release(q, s0, e0, slow))
+                if e - s >= 3:
+                    travel = abs(float(q[e - 1] - q[s]))
+                    pieces[(s, e)] = max(travel, pieces.get((s, e), -1.0))
+    if not returns_to_start(P):
+        # a track that does not come back to where it began holds no return phase: it is the
+        # handling alone (a motion-capture or tracking record), and a kind must explain most of
+        # it — a piece of a longer motion that happens to look constrained is no handling phase
+        path = _path_length(P)
+        pieces = {
+            (s, e): t for (s, e), t in pieces.items() if _path_length(P[s:e]) >= MIN_COVERAGE * path
+        }
+    ranked = sorted(pieces, key=lambda k: pieces[k], reverse=True)
+    if not ranked:
+        return 0, n
+    if plausible is not None:
+        for span in ranked[:max_checks]:
+            if plausible(*span):
+                return span
+    return ranked[0]
+
+
+def trim_release(q: np.ndarray, s: int, e: int, slow: np.ndarray) -> tuple[int, int]:
+    """End ``[s, e)`` at the release pause when one is followed by a short retreat.
+
+    Letting go of a drawer's or a door's handle and backing off moves the hand on along the
+    same line or tangent, so only the pause tells them apart: a slow run of at least two samples
+    after which the hand travels less than :data:`RETREAT` (and under a third of the stretch)
+    before the stretch ends is the release; a pause with more to come is a hesitation.
+    """
+    if e - s < 6:
+        return s, e
+    total = abs(float(q[e - 1] - q[s]))
+    for a, b in reversed(_runs(slow[s:e])):
+        a, b = a + s, b + s
+        if b - a < 2 or a <= s + 2:
+            continue
+        after = abs(float(q[e - 1] - q[a]))
+        if after < min(RETREAT, total / 3):
+            # the hand slows down, stops and lets go somewhere in the slow run: cut midway
+            return s, (a + b) // 2 + 1
+        break
+    return s, e
+
+
+def returns_to_start(positions: np.ndarray) -> bool:
+    """Whether the hand ends near where it began (a teaching session's return to the rest pose)
+    rather than where the furniture left it: end-to-start distance under a third of the
+    track's extent."""
+    P = median_filter(np.asarray(positions, dtype=np.float64), size=(3, 1), mode="nearest")
+    extent = float(np.linalg.norm(np.ptp(P, axis=0)))
+    return bool(np.linalg.norm(P[-1] - P[0]) < extent / 3)
+
+
+def _path_length(P: np.ndarray) -> float:
+    if len(P) < 2:
+        return 0.0
+    S = median_filter(P, size=(3, 1), mode="nearest") if len(P) >= 3 else P
+    return float(np.linalg.norm(np.diff(S, axis=0), axis=1).sum())
+
+
+def slow_samples(positions: np.ndarray, noise: float) -> np.ndarray:
+    """Per-sample flag: the hand moves slower than a third of its typical speed (or within the
+    noise), after a running median (single outliers) and a quadratic smoothing."""
+    P = np.asarray(positions, dtype=np.float64)
+    n = len(P)
+    if n < 5:
+        return np.ones(n, dtype=bool)
+    S = savgol_filter(median_filter(P, size=(3, 1), mode="nearest"), 5, 2, axis=0, mode="interp")
+    step = np.linalg.norm(np.diff(S, axis=0), axis=1)
+    speed = np.r_[step[0], 0.5 * (step[1:] + step[:-1]), step[-1]]
+    return speed < max(1.5 * noise, SLOW_FRACTION * float(np.median(speed)))
+
+
+def pauses(positions: np.ndarray, noise: float) -> np.ndarray:
+    """Per-sample flag: the hand is (nearly) still.
+
+    Steps of the smoothed track shorter than ``max(2.5 σ, 20 % of the median step)`` are slow —
+    relative, so that slow real teaching is not one long pause; a pause is at least two
+    consecutive slow steps, and flags the samples at both ends of them.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    n = len(P)
+    if n < 5:
+        return np.zeros(n, dtype=bool)
+    # a running median removes single outliers before smoothing
+    S = savgol_filter(median_filter(P, size=(3, 1), mode="nearest"), 5, 2, axis=0, mode="interp")
+    step = np.linalg.norm(np.diff(S, axis=0), axis=1)
+    slow = step < max(2.5 * noise, 0.2 * float(np.median(step)))
+    flag = np.zeros(n, dtype=bool)
+    for a, b in _runs(slow):
+        if b - a >= 2:
+            flag[a : b + 1] = True
+    return flag
+
+
+def trim_ends(inliers: np.ndarray, max_fraction: float = 0.3) -> tuple[int, int]:
+    """``[first, last + 1)`` of the inliers, trimming at most ``max_fraction`` of the samples
+    at each end: stray samples before the grasp or after the release."""
+    n = len(inliers)
+    idx = np.flatnonzero(inliers)
+    if len(idx) == 0:
+        return 0, n
+    limit = int(max_fraction * n)
+    return min(int(idx[0]), limit), max(int(idx[-1]) + 1, n - limit)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, stop)`` of every run of True."""
+    m = np.r_[False, np.asarray(mask, dtype=bool), False]
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _bridge(mask: np.ndarray, gap: int) -> np.ndarray:
+    """``mask`` with runs of at most ``gap`` False between Trues filled in."""
+    out = np.asarray(mask, dtype=bool).copy()
+    for a, b in _runs(~out):
+        if a > 0 and b < len(out) and b - a <= gap:
+            out[a:b] = True
+    return out
+
+
+def _monotone_pieces(q: np.ndarray, a: int, b: int, inliers: np.ndarray) -> list[tuple[int, int]]:
+    """Split ``[a, b)`` where the inliers' q reverses direction by more than noise.
+
+    A reversal is a retreat of more than 2 cm (or 15 % of the travel so far) from the running
+    extreme; the piece ends at that extreme.
+    """
+    idx = [i for i in range(a, b) if inliers[i]]
+    if len(idx) < 2:
+        return [(a, b)]
+    pieces: list[tuple[int, int]] = []
+    start = ext = idx[0]
+    direction = 0.0
+    for i in idx[1:]:
+        if direction == 0.0:
+            if abs(q[i] - q[start]) > 0.02:
+                direction = float(np.sign(q[i] - q[start]))
+                ext = i
+            continue
+        if (q[i] - q[ext]) * direction >= 0:
+            ext = i
+        elif (q[ext] - q[i]) * direction > max(0.02, 0.15 * abs(q[ext] - q[start])):
+            pieces.append((start, ext + 1))
+            start, ext, direction = ext, i, 0.0
+    pieces.append((start, b))
+    return pieces

@@ -1,0 +1,246 @@
+"""Synthetic hand tracks with ground truth, for benchmarks and the plugin conformance kit.
+
+Works for any registered kind through the plugin hooks only: the kind's
+``imfurn_articulation_for_board`` gives the mechanism of a random board, its
+``imfurn_board_motion`` moves the grasp along the opening.  The track imitates a person's
+direct teaching (Fig. 5 of the paper): a free approach from the robot's rest pose, the insertion
+into the handle, a pause to grasp, the opening at uneven speed, a pause to let go, a retreat and
+the return — sampled every 300 ms, with Gaussian noise and gross outliers.
+
+World frame: z up, the robot at the origin facing +x; the furniture stands in front of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from imfurn.geometry import (
+    make_pose,
+    matrix_to_quat,
+    quat_to_matrix,
+    rotation_about,
+    transform_points,
+)
+from imfurn.models import Articulation, BoardGeometry, Phases
+from imfurn.plugins import KindRegistry, default_registry
+
+PERIOD = 0.3  # s, the paper's logging period
+
+
+@dataclass(frozen=True)
+class SyntheticTrack:
+    """A synthetic teaching track and its ground truth (all in the world frame).
+
+    ``truth`` is the kind's articulation moved into the world, with ``q_range`` the taught range;
+    ``grasp`` the hand position at contact; ``radius`` the grasp's true distance from the hinge
+    (revolute kinds) — the quantity a fit estimates; ``approach`` the true approach direction.
+    """
+
+    kind: str
+    positions: np.ndarray
+    orientations: np.ndarray
+    times: np.ndarray
+    gripper: np.ndarray
+    phases: Phases
+    truth: Articulation
+    grasp: np.ndarray
+    approach: np.ndarray
+    radius: float | None
+    board: BoardGeometry
+    T_world_board: np.ndarray
+
+
+def random_board(kind: str, rng: np.random.Generator, registry: KindRegistry) -> BoardGeometry:
+    """A plausible random closed board for ``kind`` (size, handle, variant)."""
+    info = registry.kinds()[kind]
+    variant = str(rng.choice(info.variants))
+    joint = info.joint_type
+    if joint == "prismatic" and variant == "default":  # drawer-like: wide, low fronts
+        w, h = rng.uniform(0.35, 0.8), rng.uniform(0.15, 0.35)
+        handle = (rng.uniform(-0.05, 0.05) * w, rng.uniform(-0.1, 0.25) * h)
+    else:  # doors: the handle near the edge away from the hinge (or the leading edge)
+        w, h = rng.uniform(0.35, 0.8), rng.uniform(0.4, 0.9)
+        edge = -1.0 if variant == "right" else 1.0
+        handle = (edge * rng.uniform(0.3, 0.42) * w, rng.uniform(-0.2, 0.2) * h)
+    return BoardGeometry(
+        width=float(w),
+        height=float(h),
+        handle=(float(handle[0]), float(handle[1])),
+        depth=float(rng.uniform(0.35, 0.55)),
+        variant=variant,
+    )
+
+
+def synthetic_track(
+    kind: str,
+    rng: np.random.Generator,
+    *,
+    noise: float = 0.005,
+    outliers: float = 0.1,
+    free_motion: bool = True,
+    period: float = PERIOD,
+    registry: KindRegistry | None = None,
+) -> SyntheticTrack:
+    """One random synthetic teaching track of ``kind``.
+
+    ``noise`` is the per-axis Gaussian position noise (m), ``outliers`` the fraction of samples
+    displaced by 5–20 cm; ``free_motion`` adds the approach, insert, release and return phases
+    around the handling phase (otherwise the track is the handling phase alone).
+    """
+    reg = registry or default_registry()
+    board = random_board(kind, rng, reg)
+    art_b = reg.articulation_for_board(kind, board)
+    # furniture in front of the robot, its outward normal roughly facing it
+    yaw = np.pi + rng.uniform(-0.35, 0.35)
+    hz = rng.uniform(0.35, 1.0)
+    T_wb = make_pose(
+        rotation_about(np.array([0.0, 0.0, 1.0]), yaw),
+        np.array([rng.uniform(0.65, 0.9), rng.uniform(-0.25, 0.25), hz - board.handle[1]]),
+    )
+    art_w = art_b.transformed(T_wb, "world")
+    # the hand holds the handle a few centimetres in front of the board
+    grasp_b = np.array([rng.uniform(0.02, 0.04), board.handle[0], board.handle[1]])
+    grasp = transform_points(T_wb, grasp_b)
+    outward = T_wb[:3, 0]
+    approach = -outward
+    R_grasp = _hand_rotation(approach)
+
+    q_max = art_b.q_range[1] * rng.uniform(0.45, 0.95)
+    q = _opening_profile(q_max, art_b, rng, period)
+    handle_pts = np.array([transform_points(reg.board_motion(art_w, float(qi)), grasp) for qi in q])
+
+    handle_rot = np.array([reg.board_motion(art_w, float(qi))[:3, :3] @ R_grasp for qi in q])
+    parts: list[np.ndarray] = []
+    rots: list[np.ndarray] = []
+    labels: list[int] = []
+
+    def add(points: np.ndarray, phase: int, R: np.ndarray | None = None) -> None:
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        parts.append(pts)
+        rots.append(np.broadcast_to(R_grasp if R is None else R, (len(pts), 3, 3)).copy())
+        labels.extend([phase] * len(pts))
+
+    if free_motion:
+        rest = np.array([0.25, rng.uniform(-0.25, 0.25), rng.uniform(0.5, 0.8)])
+        pre = grasp + outward * rng.uniform(0.06, 0.1)
+        add(_free_curve(rest, pre, rng, period), 0)
+        add(_line(pre, grasp, int(rng.integers(3, 5))), 1)
+        add(np.repeat(grasp[None], int(rng.integers(2, 4)), axis=0), 1)  # close the gripper
+        add(handle_pts, 2, handle_rot)
+        last = handle_pts[-1]
+        add(np.repeat(last[None], int(rng.integers(2, 4)), axis=0), 3, handle_rot[-1])
+        D_end = reg.board_motion(art_w, float(q[-1]))
+        out_end = D_end[:3, :3] @ outward
+        post = last + out_end * rng.uniform(0.06, 0.1)
+        add(_line(last, post, int(rng.integers(3, 5)))[1:], 3, handle_rot[-1])
+        add(_free_curve(post, rest, rng, period)[1:], 4, handle_rot[-1])
+    else:
+        add(handle_pts, 2, handle_rot)
+    P = np.concatenate(parts)
+    Rs = np.concatenate(rots)
+    lab = np.asarray(labels)
+    n = len(P)
+    P = P + rng.normal(0.0, noise, size=P.shape)
+    # orientation noise: about 2° per axis
+    Rs = (
+        quat_to_matrix(
+            rng.normal(0.0, np.radians(1.0), size=(n, 3)) @ np.eye(3, 4)
+            + np.array([0.0, 0.0, 0.0, 1.0])
+        )
+        @ Rs
+    )
+    n_out = int(round(outliers * n))
+    if n_out:
+        idx = rng.choice(n, size=n_out, replace=False)
+        d = rng.normal(size=(n_out, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        P[idx] += d * rng.uniform(0.05, 0.2, size=(n_out, 1))
+    gripper = np.where(lab == 2, 0.03, 0.08)  # closed on the handle during handling
+    bounds = [
+        (int(np.flatnonzero(lab == k).min()), int(np.flatnonzero(lab == k).max()) + 1)
+        if (lab == k).any()
+        else (0, 0)
+        for k in range(5)
+    ]
+    phases = _phases(bounds, n)
+    truth = art_w.model_copy(update={"q_range": (0.0, float(q_max)), "approach": approach})
+    radius = None
+    if truth.joint_type == "revolute":
+        rel = grasp - truth.origin
+        radius = float(np.linalg.norm(rel - (rel @ truth.axis) * truth.axis))
+    return SyntheticTrack(
+        kind=kind,
+        positions=P,
+        orientations=matrix_to_quat(Rs),
+        times=np.arange(n) * period,
+        gripper=gripper.astype(np.float64),
+        phases=phases,
+        truth=truth,
+        grasp=grasp,
+        approach=approach,
+        radius=radius,
+        board=board,
+        T_world_board=T_wb,
+    )
+
+
+def _hand_rotation(approach: np.ndarray) -> np.ndarray:
+    """A hand rotation whose z axis is ``approach`` and whose x axis is vertical (a vertical
+    grip on the handle)."""
+    z = approach / np.linalg.norm(approach)
+    x = np.array([0.0, 0.0, 1.0])
+    x = x - (x @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _phases(bounds: list[tuple[int, int]], n: int) -> Phases:
+    # make the ranges contiguous: each phase ends where the next begins
+    starts = []
+    prev = 0
+    for a, b in bounds:
+        starts.append((prev, b if b > a else prev))
+        prev = starts[-1][1]
+    starts[-1] = (starts[-1][0], n)
+    names = ("approach", "insert", "handle", "release", "return")
+    return Phases(**dict(zip(names, starts, strict=True)))
+
+
+def _opening_profile(
+    q_max: float, art: Articulation, rng: np.random.Generator, period: float
+) -> np.ndarray:
+    """Joint coordinates at each sample: a minimum-jerk opening with uneven speed and maybe a
+    hesitation."""
+    hand_travel = q_max * (art.radius if art.joint_type == "revolute" else 1.0)
+    speed = rng.uniform(0.03, 0.08)  # m/s: a person leading a robot's arm moves it slowly
+    n = max(8, int(np.ceil(hand_travel / speed / period)))
+    s = np.linspace(0.0, 1.0, n)
+    # uneven speed: warp time with a random smooth monotone function
+    warp = s + 0.08 * np.sin(2 * np.pi * s * rng.uniform(1, 3) + rng.uniform(0, 2 * np.pi))
+    warp = np.maximum.accumulate(np.clip(warp, 0, None))
+    warp = (warp - warp[0]) / (warp[-1] - warp[0])
+    q = q_max * (10 * warp**3 - 15 * warp**4 + 6 * warp**5)
+    if rng.random() < 0.3:  # a hesitation in the middle
+        k = int(rng.integers(n // 3, 2 * n // 3))
+        q = np.r_[q[:k], np.repeat(q[k], int(rng.integers(2, 4))), q[k:]]
+    return q
+
+
+def _line(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, max(n, 2))[:, None]
+    return a + s * (b - a)
+
+
+def _free_curve(
+    a: np.ndarray, b: np.ndarray, rng: np.random.Generator, period: float
+) -> np.ndarray:
+    """A free hand motion from ``a`` to ``b``: a quadratic Bézier bulging up and sideways."""
+    dist = float(np.linalg.norm(b - a))
+    n = max(4, int(np.ceil(dist / rng.uniform(0.12, 0.2) / period)))
+    mid = 0.5 * (a + b) + np.array([0.0, rng.uniform(-0.15, 0.15), rng.uniform(0.05, 0.2)])
+    s = np.linspace(0.0, 1.0, n)
+    s = 10 * s**3 - 15 * s**4 + 6 * s**5
+    s = s[:, None]
+    return (1 - s) ** 2 * a + 2 * (1 - s) * s * mid + s**2 * b

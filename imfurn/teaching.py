@@ -1,0 +1,424 @@
+"""From a hand track to an articulation: validation, segmentation, kind fits and selection.
+
+:func:`fit_track` is the public entry point for hand tracks from any source (a teaching
+session's forward kinematics, motion capture, visual tracking).  Positions are in one frame of the
+caller's choice, in metres; ``up`` is the gravity-up direction in that frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from imfurn.errors import InputError, NoKindFits
+from imfurn.fitting import (
+    KindFit,
+    ScoredFit,
+    Track,
+    effective_fraction,
+    inlier_threshold,
+    score_fit,
+    select,
+    shared_sigma,
+)
+from imfurn.geometry import local_noise, quat_to_matrix
+from imfurn.models import Articulation, Phases
+from imfurn.plugins import KindRegistry, default_registry
+from imfurn.segmentation import (
+    handle_from_constraint,
+    handle_from_gripper,
+    phases_from_handle,
+    returns_to_start,
+    trim_ends,
+)
+
+#: Cap (m) on the noise behind the inlier threshold: a hand on a handle stays this close to the
+#: constraint, however much free motion or outliers inflate the local estimate.
+MAX_SEGMENTATION_NOISE = 0.008
+#: How far each source of the approach direction is trusted (1 = given by the caller).
+#: Hard limits on directions apply from 0.5 up; below, priors are soft.
+APPROACH_CONFIDENCE = {"given": 1.0, "orientations": 0.8, "approach phase": 0.4}
+
+
+@dataclass(frozen=True)
+class TrackAnalysis:
+    """Everything :func:`analyse_track` found: the selected articulation, every kind's scored
+    fit (best first), the phases, and where the approach direction came from."""
+
+    articulation: Articulation
+    candidates: list[ScoredFit]
+    phases: Phases
+    approach_source: str
+    track: Track
+
+
+def fit_track(
+    positions: object,
+    *,
+    times: object | None = None,
+    orientations: object | None = None,
+    up: Sequence[float] = (0.0, 0.0, 1.0),
+    approach: Sequence[float] | None = None,
+    kind: str | None = None,
+    gripper: object | None = None,
+    seed: int = 0,
+    registry: KindRegistry | None = None,
+    source: str = "track",
+) -> Articulation:
+    """Fit a hand track and return the articulation of the furniture it opened.
+
+    ``positions`` (N, 3) in metres; ``times`` (N,) seconds, increasing; ``orientations`` (N, 4)
+    quaternions ``x, y, z, w`` of the hand (its z axis the approach direction); ``up`` the
+    gravity-up direction of the track's frame; ``approach`` the direction in which the hand
+    approached the furniture (into it) — inferred when not given; ``kind`` restricts the fit to one
+    kind; ``gripper`` (N,) finger opening in metres, used to find the handling phase.  When the
+    track holds more than the handling phase it is segmented first.  ``source`` names the input in
+    error messages.
+
+    Raises :class:`~imfurn.errors.InputError` for malformed input and
+    :class:`~imfurn.errors.NoKindFits` when no kind explains the motion.
+    """
+    return analyse_track(
+        positions,
+        times=times,
+        orientations=orientations,
+        up=up,
+        approach=approach,
+        kind=kind,
+        gripper=gripper,
+        seed=seed,
+        registry=registry,
+        source=source,
+    ).articulation
+
+
+def analyse_track(
+    positions: object,
+    *,
+    times: object | None = None,
+    orientations: object | None = None,
+    up: Sequence[float] = (0.0, 0.0, 1.0),
+    approach: Sequence[float] | None = None,
+    kind: str | None = None,
+    gripper: object | None = None,
+    seed: int = 0,
+    registry: KindRegistry | None = None,
+    source: str = "track",
+) -> TrackAnalysis:
+    """Like :func:`fit_track`, returning the full :class:`TrackAnalysis`."""
+    reg = registry or default_registry()
+    P = _positions(positions, source)
+    n = len(P)
+    T = None if times is None else _times(times, n, source)
+    R = None if orientations is None else _orientations(orientations, n, source)
+    g = None if gripper is None else _series(gripper, n, source, "gripper")
+    u = _direction(up, source, "up")
+    a = None if approach is None else _direction(approach, source, "approach")
+    if a is not None:
+        a = a - (a @ u) * u
+        if np.linalg.norm(a) < 1e-6:
+            raise InputError("must not be parallel to 'up'", source=source, field="approach")
+        a = a / np.linalg.norm(a)
+    kinds = [kind] if kind is not None else list(reg.kinds())
+    for k in kinds:
+        reg.owner(k)  # UnknownKind with the known ones listed
+    if not kinds:
+        raise NoKindFits("no furniture kind is registered: install a kind plugin")
+    rng = np.random.default_rng(seed)
+
+    # -- handling phase
+    span = handle_from_gripper(g) if g is not None else None
+    if span is None:
+        # free motion inflates the local noise estimate; a hand on a handle stays closer
+        seg_noise = min(local_noise(P), MAX_SEGMENTATION_NOISE)
+        whole = Track(P, u, inlier_threshold(seg_noise), seg_noise, rng)
+
+        def candidates(_: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+            out = []
+            for k in kinds:
+                f = _fit(reg, k, whole)
+                if f is not None:
+                    out.append((f.residuals < whole.threshold, f.q * f.scale))
+            return out
+
+        def plausible(a0: int, b0: int) -> bool:
+            res = _fit_span(reg, kinds, P, a0, b0, u, gv, gconf, seed, None, keep_all=True)
+            return any(sf.reason is None for sf in res[0])  # type: ignore[index]
+
+        gv, gconf = (a, 1.0) if a is not None else (None, 0.0)
+        span = handle_from_constraint(P, candidates, plausible, noise=seg_noise)
+    s, e = span
+    if e - s < 3:
+        s, e = 0, n
+    phases = phases_from_handle(P, s, e)
+    a, a_src = _approach(a, R, P, s, u)
+    result = _fit_span(
+        reg,
+        kinds,
+        P,
+        s,
+        e,
+        u,
+        a,
+        APPROACH_CONFIDENCE.get(a_src, 0.0),
+        seed,
+        None,
+        times=T,
+        orientations=R,
+        keep_all=True,
+    )
+    assert result is not None
+    scored, track = result  # type: ignore[misc]
+    # stray samples at the ends of the stretch (the last of the insertion, the first of the
+    # release): drop those the best fit calls outliers, and fit once more
+    a0, b0 = trim_ends(scored[0].inliers, 0.2 if returns_to_start(P) else 0.1)
+    if (a0, b0) != (0, e - s) and b0 - a0 >= 4:
+        s, e = s + a0, s + b0
+        phases = phases_from_handle(P, s, e)
+        a, a_src = _approach(a if a_src == "given" else None, R, P, s, u)
+        scored, track = _fit_span(  # type: ignore[misc]
+            reg,
+            kinds,
+            P,
+            s,
+            e,
+            u,
+            a,
+            APPROACH_CONFIDENCE.get(a_src, 0.0),
+            seed,
+            None,
+            times=T,
+            orientations=R,
+            keep_all=True,
+        )
+    best = select(scored)
+    return TrackAnalysis(best.articulation, scored, phases, a_src, track)
+
+
+def _travel_scale(sf: ScoredFit) -> float:
+    a = sf.articulation
+    return float(a.radius) if a.joint_type == "revolute" and a.radius else 1.0
+
+
+def _fit_span(
+    reg: KindRegistry,
+    kinds: list[str],
+    P: np.ndarray,
+    s: int,
+    e: int,
+    up: np.ndarray,
+    approach: np.ndarray | None,
+    confidence: float,
+    seed: int,
+    noise: float | None,
+    *,
+    times: np.ndarray | None = None,
+    orientations: np.ndarray | None = None,
+    trim: bool = True,
+    keep_all: bool = False,
+) -> object:
+    """Fit every kind to ``P[s:e]``.
+
+    With ``trim`` (segmentation), stray samples at the ends are cut from the best plausible fit
+    and the result is ``(best ScoredFit, (start, stop))`` or None when no kind is plausible.
+    With ``keep_all`` the result is ``(all ScoredFits best first, Track)``.
+    """
+    Ph = P[s:e]
+    nz = min(local_noise(Ph), MAX_SEGMENTATION_NOISE) if noise is None else noise
+    track = Track(
+        positions=Ph,
+        up=up,
+        threshold=inlier_threshold(nz),
+        noise=nz,
+        rng=np.random.default_rng(seed),
+        times=None if times is None else times[s:e],
+        orientations=None if orientations is None else orientations[s:e],
+        approach=approach,
+        approach_confidence=confidence,
+    )
+    fits: dict[str, KindFit] = {}
+    for k in kinds:
+        f = _fit(reg, k, track)
+        if f is not None:
+            fits[k] = f
+    if not fits:
+        if keep_all:
+            raise NoKindFits("no kind plugin produced a fit (see `imfurn plugins`)")
+        return None
+    sigma = shared_sigma(list(fits.values()), nz)
+    indep = effective_fraction(list(fits.values()))
+    infos = reg.kinds()
+    scored = [
+        score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep)
+        for k, f in fits.items()
+    ]
+    scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
+    if keep_all:
+        return scored, track
+    ok = [sf for sf in scored if sf.reason is None]
+    if not ok:
+        # a stretch with strays at its ends: trim them by the best candidate's inliers once
+        if not trim:
+            return None
+        a0, b0 = trim_ends(scored[0].inliers)
+        if (a0, b0) == (0, len(Ph)) or b0 - a0 < 4:
+            return None
+        return _fit_span(
+            reg, kinds, P, s + a0, s + b0, up, approach, confidence, seed, noise, trim=False
+        )
+    best = ok[0]
+    a0, b0 = trim_ends(best.inliers) if trim else (0, len(Ph))
+    return best, (s + a0, s + b0)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _fit(reg: KindRegistry, kind: str, track: Track) -> KindFit | None:
+    n = track.n
+
+    def check(f: object) -> KindFit:
+        if not isinstance(f, KindFit):
+            raise TypeError(f"imfurn_fit returned {type(f).__name__}, not KindFit")
+        for name in ("residuals", "q"):
+            arr = np.asarray(getattr(f, name), dtype=np.float64)
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+                raise TypeError(f"KindFit.{name} must be {n} finite numbers, got {arr.shape}")
+            setattr(f, name, arr)
+        for name in ("axis", "origin"):
+            arr = np.asarray(getattr(f, name), dtype=np.float64)
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise TypeError(f"KindFit.{name} must be a finite 3-vector")
+            setattr(f, name, arr)
+        return f
+
+    return reg.call("imfurn_fit", kind, check, kind=kind, track=track)
+
+
+def _approach(
+    given: np.ndarray | None,
+    R: np.ndarray | None,
+    P: np.ndarray,
+    start: int,
+    up: np.ndarray,
+) -> tuple[np.ndarray | None, str]:
+    """The approach direction (unit, horizontal) and where it came from.
+
+    Given by the caller; else the hand's z axis at the grasp (orientations); else the insertion:
+    the hand's motion over the last 3–15 cm before the handling phase, leaving out the pause at
+    the grasp.
+    """
+
+    def horizontal(v: np.ndarray, min_norm: float) -> np.ndarray | None:
+        h = v - (v @ up) * up
+        nrm = float(np.linalg.norm(h))
+        return h / nrm if nrm > min_norm else None
+
+    if given is not None:
+        return given, "given"
+    if R is not None:
+        k = min(start + 3, len(R))
+        v = horizontal(R[start:k, :, 2].mean(axis=0), 0.3)
+        if v is not None:
+            return v, "orientations"
+    if start > 0:
+        grasp = np.median(P[max(0, start - 2) : start + 2], axis=0)
+        d = np.linalg.norm(P[:start] - grasp, axis=1)
+        before = np.flatnonzero((d > 0.03) & (d < 0.15))
+        if len(before):
+            # the last few samples of the insertion; a component-wise median of their
+            # directions to the grasp shrugs off one outlier
+            near = before[before > before[-1] - 5][-4:]
+            dirs = grasp - P[near]
+            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+            v = horizontal(np.median(dirs, axis=0), 0.3)
+            if v is not None:
+                return v, "approach phase"
+    return None, "unknown"
+
+
+def _array(value: object, source: str, field: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"not numeric: {exc}", source=source, field=field) from None
+    return arr
+
+
+def _first_bad(arr: np.ndarray) -> int:
+    bad = ~np.isfinite(arr)
+    if arr.ndim > 1:
+        bad = bad.any(axis=tuple(range(1, arr.ndim)))
+    return int(np.flatnonzero(bad)[0])
+
+
+def _positions(value: object, source: str) -> np.ndarray:
+    P = _array(value, source, "positions")
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InputError(
+            f"expected an (N, 3) array of x, y, z, got shape {P.shape}",
+            source=source,
+            field="positions",
+        )
+    if not np.all(np.isfinite(P)):
+        raise InputError(
+            "position is NaN or infinite", source=source, field="positions", index=_first_bad(P)
+        )
+    distinct = len(np.unique(np.round(P, 6), axis=0))
+    if distinct < 3:
+        raise InputError(
+            f"needs at least 3 distinct points, got {distinct}", source=source, field="positions"
+        )
+    return P
+
+
+def _series(value: object, n: int, source: str, field: str) -> np.ndarray:
+    a = _array(value, source, field)
+    if a.shape != (n,):
+        raise InputError(f"expected {n} values, got shape {a.shape}", source=source, field=field)
+    if not np.all(np.isfinite(a)):
+        raise InputError("NaN or infinite", source=source, field=field, index=_first_bad(a))
+    return a
+
+
+def _times(value: object, n: int, source: str) -> np.ndarray:
+    t = _series(value, n, source, "t")
+    d = np.diff(t)
+    if np.any(d <= 0):
+        i = int(np.flatnonzero(d <= 0)[0]) + 1
+        raise InputError(
+            f"time does not increase ({t[i]} after {t[i - 1]})", source=source, field="t", index=i
+        )
+    return t
+
+
+def _orientations(value: object, n: int, source: str) -> np.ndarray:
+    q = _array(value, source, "orientations")
+    if q.shape != (n, 4):
+        raise InputError(
+            f"expected ({n}, 4) quaternions qx qy qz qw, got shape {q.shape}",
+            source=source,
+            field="orientations",
+        )
+    if not np.all(np.isfinite(q)):
+        raise InputError(
+            "NaN or infinite", source=source, field="orientations", index=_first_bad(q)
+        )
+    norms = np.linalg.norm(q, axis=1)
+    if np.any(norms < 1e-6):
+        raise InputError(
+            "zero quaternion",
+            source=source,
+            field="orientations",
+            index=int(np.flatnonzero(norms < 1e-6)[0]),
+        )
+    return quat_to_matrix(q)
+
+
+def _direction(value: Sequence[float], source: str, field: str) -> np.ndarray:
+    v = _array(value, source, field)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-9:
+        raise InputError("expected a non-zero 3-vector", source=source, field=field)
+    return v / np.linalg.norm(v)

@@ -1,0 +1,95 @@
+"""imfurn kind ``drawer``: the front board slides out horizontally, along its own normal.
+
+Prior knowledge (Table I of the paper: "pulling horizontal back or front trajectory"): the hand
+moves on a horizontal straight line, along the direction from which it approached the board,
+by a few centimetres up to about a metre.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imfurn.fitting import KindFit, Track
+from imfurn.geometry import prismatic_motion
+from imfurn.hookspecs import hookimpl
+from imfurn.models import Articulation, BoardGeometry, KindInfo
+from imfurn.primitives import half_normal_log_prior, horizontal_line
+
+KIND = "drawer"
+PRIORS = {
+    "min_travel": 0.05,  # m: a taught opening lets something in
+    "max_travel": 1.0,  # m: no drawer runs further
+    "max_elevation_deg": 10.0,  # the runners are horizontal
+    "max_approach_angle_deg": 15.0,  # the pull is along the board normal
+    "approach_sigma_deg": 6.0,
+}
+
+
+@hookimpl
+def imfurn_kinds() -> list[KindInfo]:
+    return [
+        KindInfo(
+            name=KIND,
+            joint_type="prismatic",
+            description="a drawer or pull-out: the front board slides perpendicular to itself",
+            examples=["cabinet drawer", "closet", "pull-out shelf"],
+            motion="horizontal straight line along the board normal (pull out / push in)",
+            priors=PRIORS,
+            prior_weight=1.0,
+        )
+    ]
+
+
+@hookimpl
+def imfurn_fit(kind: str, track: Track) -> KindFit | None:
+    if kind != KIND:
+        return None
+    fit = horizontal_line(track)
+    travel = float(np.ptp(fit.q))
+    elevation = fit.params["elevation_deg"]
+    angle = fit.params.get("approach_angle_deg")
+    if elevation > PRIORS["max_elevation_deg"]:
+        fit.reason = f"the line rises {elevation:.0f}° from the horizontal; drawers run level"
+    elif travel > PRIORS["max_travel"]:
+        fit.reason = f"it moves {travel:.2f} m; no drawer runs further than 1 m"
+    elif travel < PRIORS["min_travel"]:
+        fit.reason = f"it moves only {travel * 1000:.0f} mm"
+    elif (
+        angle is not None
+        and track.approach_confidence >= 0.5
+        and angle > PRIORS["max_approach_angle_deg"]
+    ):
+        fit.reason = f"the line is {angle:.0f}° off the approach direction; a drawer moves along it"
+    if angle is not None:
+        fit.log_prior = half_normal_log_prior(
+            angle, PRIORS["approach_sigma_deg"], track.approach_confidence
+        )
+    return fit
+
+
+@hookimpl
+def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | None:
+    if articulation.kind != KIND:
+        return None
+    return prismatic_motion(articulation.axis, q)
+
+
+@hookimpl
+def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulation | None:
+    if kind != KIND:
+        return None
+    return Articulation(
+        kind=KIND,
+        joint_type="prismatic",
+        frame="board",
+        axis=np.array([1.0, 0.0, 0.0]),  # out of the carcass, along the board normal
+        origin=np.array([0.0, board.handle[0], board.handle[1]]),
+        q_range=(0.0, 0.9 * board.depth),
+        rms=0.0,
+        n_samples=0,
+        n_inliers=0,
+        log_likelihood=0.0,
+        n_params=3,
+        bic=0.0,
+        approach=np.array([-1.0, 0.0, 0.0]),
+    )

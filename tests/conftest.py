@@ -1,0 +1,30 @@
+"""Shared test fixtures: where the real data lives, and a fresh plugin registry."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from imfurn.plugins import reset_default_registry
+
+REPO = Path(__file__).resolve().parents[1]
+#: Real data is never copied into the repository: it is read from beside the checkout.
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+def shared_data(*parts: str) -> Path:
+    """Path into the shared real-data folder; skips the test when it is absent."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"real data not available: {path.relative_to(REPO.parent)} is absent")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _fresh_registry(monkeypatch: pytest.MonkeyPatch):
+    """Every test starts with a registry built from the installed entry points."""
+    monkeypatch.delenv("IMFURN_PLUGINS", raising=False)
+    reset_default_registry()
+    yield
+    reset_default_registry()

@@ -1,0 +1,175 @@
+"""imfurn.fit_track: real tracks, synthetic ground truth, rejection, malformed input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import imfurn
+from imfurn.errors import InputError, NoKindFits
+from imfurn.geometry import axis_angle_to
+from imfurn.synthetic import synthetic_track
+
+from .conftest import shared_data
+
+INTO_FURNITURE = (1.0, 0.0, 0.0)  # the real tracks' robot faces the furniture along +x
+
+
+@pytest.mark.parametrize(
+    ("folder", "kind"), [("drawer_one", "drawer"), ("cabinet_two", "rotating_door")]
+)
+def test_every_real_track_gets_the_right_kind(folder, kind):
+    files = sorted(shared_data("tracks", folder).glob("*.log"))
+    assert files, f"no tracks in {folder}"
+    for f in files:
+        art = imfurn.fit_track(np.loadtxt(f), approach=INTO_FURNITURE, source=str(f))
+        assert art.kind == kind, f"{f.name}: {art.kind}"
+        if kind == "drawer":  # pulled straight out toward the robot
+            assert np.degrees(axis_angle_to(art.axis, INTO_FURNITURE)) < 10
+            assert 0.3 < art.travel < 0.6
+        else:
+            assert 0.12 <= art.radius <= 1.5
+            assert abs(art.axis[2]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("kind", ["drawer", "sliding_door", "rotating_door"])
+def test_synthetic_teaching_tracks(kind):
+    rng = np.random.default_rng(42)
+    hits = 0
+    boundary_errors = []
+    for _ in range(15):
+        st = synthetic_track(kind, rng)
+        an = imfurn.analyse_track(st.positions, times=st.times, orientations=st.orientations)
+        hits += an.articulation.kind == kind
+        if an.articulation.kind != kind:
+            continue
+        a, t = an.articulation, st.truth
+        assert np.degrees(axis_angle_to(a.axis, t.axis)) < 5
+        if t.joint_type == "revolute":
+            d = a.origin - t.origin
+            d -= (d @ t.axis) * t.axis
+            assert np.linalg.norm(d) < 0.1
+        # without a gripper signal the handling phase is found around the true one
+        (s, e), (ts, te) = an.phases.handle, st.phases.handle
+        boundary_errors += [abs(s - ts), abs(e - te)]
+    assert hits >= 14
+    assert np.median(boundary_errors) <= 3
+    assert np.mean(np.asarray(boundary_errors) <= 6) >= 0.8
+
+
+def test_gripper_signal_gives_the_handling_phase_exactly():
+    st = synthetic_track("rotating_door", np.random.default_rng(5))
+    an = imfurn.analyse_track(st.positions, gripper=st.gripper, orientations=st.orientations)
+    s, e = an.phases.handle
+    ts, te = st.phases.handle
+    assert ts <= s <= ts + 1 and te - 1 <= e <= te
+    assert an.articulation.params["hinge_side"] in ("left", "right")
+
+
+def test_hinge_side_matches_the_truth():
+    reg = imfurn.default_registry()
+    for seed in range(6):
+        st = synthetic_track(
+            "rotating_door",
+            np.random.default_rng(seed),
+            free_motion=False,
+            noise=0.002,
+            outliers=0.0,
+            registry=reg,
+        )
+        art = imfurn.fit_track(st.positions, approach=st.approach, kind="rotating_door")
+        assert art.params["hinge_side"] == st.truth.params["hinge_side"]
+
+
+def test_approach_from_orientations_and_from_the_insertion():
+    st = synthetic_track("sliding_door", np.random.default_rng(9))
+    an = imfurn.analyse_track(st.positions, orientations=st.orientations)
+    assert an.approach_source == "orientations"
+    assert np.degrees(axis_angle_to(an.track.approach, st.approach)) < 10
+    an = imfurn.analyse_track(st.positions)
+    assert an.approach_source == "approach phase"
+
+
+# ----------------------------------------------------------------------------- rejection
+
+
+def _arc(radius, axis_horizontal, n=60, swing=1.4, seed=0):
+    rng = np.random.default_rng(seed)
+    a = np.linspace(0, swing, n)
+    if axis_horizontal:  # a hinge about the y axis: the hand moves in the x-z plane
+        P = np.column_stack([radius * np.sin(a), np.zeros(n), radius * np.cos(a)])
+    else:
+        P = np.column_stack([radius * np.sin(a), radius * np.cos(a), np.zeros(n)])
+    return P + [0.6, 0.0, 0.7] + rng.normal(0, 0.002, P.shape)
+
+
+def test_horizontal_hinge_is_no_kind():
+    with pytest.raises(NoKindFits) as exc:
+        imfurn.fit_track(_arc(0.4, axis_horizontal=True), approach=INTO_FURNITURE)
+    assert "rejected" in str(exc.value) and exc.value.candidates
+
+
+def test_random_walk_is_no_kind():
+    rng = np.random.default_rng(1)
+    P = np.cumsum(rng.normal(0, 0.02, (80, 3)), axis=0) + [0.6, 0, 0.8]
+    with pytest.raises(NoKindFits, match="best candidate"):
+        imfurn.fit_track(P)
+
+
+def test_tiny_circle_is_no_kind():
+    a = np.linspace(0, 2 * np.pi, 50)
+    P = np.column_stack([0.02 * np.cos(a), 0.02 * np.sin(a), np.zeros(50)]) + [0.6, 0, 0.8]
+    with pytest.raises(NoKindFits):
+        imfurn.fit_track(P, approach=INTO_FURNITURE)
+
+
+def test_three_metre_motion_is_no_kind():
+    s = np.linspace(0, 3.0, 60)
+    P = np.column_stack([0.6 - s, np.zeros(60), np.full(60, 0.8)])
+    with pytest.raises(NoKindFits, match="no drawer runs further|no sliding door"):
+        imfurn.fit_track(P, approach=INTO_FURNITURE)
+
+
+def test_no_kind_message_names_the_best_candidate_and_the_reason():
+    with pytest.raises(NoKindFits) as exc:
+        imfurn.fit_track(_arc(0.02, axis_horizontal=False, swing=np.radians(300)))
+    msg = str(exc.value)
+    assert "best candidate" in msg and ":" in msg
+    kinds = [k for k, _ in exc.value.candidates]
+    assert set(kinds) == {"drawer", "sliding_door", "rotating_door"}
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("positions", "kwargs", "match"),
+    [
+        (np.zeros((10, 2)), {}, "positions.*shape"),
+        ([[0, 0, 0], [1, 1, 1], [np.nan, 0, 0], [2, 2, 2]], {}, "sample 2.*NaN"),
+        ([[0, 0, 0], [0, 0, 0], [1, 0, 0]], {}, "at least 3 distinct"),
+        ("not numbers", {}, "not numeric"),
+        (np.eye(3).tolist() * 2, {"times": [0, 1, 2, 2, 3, 4]}, "field 't'.*sample 3"),
+        (np.eye(3).tolist() * 2, {"times": [0, 1]}, "expected 6 values"),
+        (np.eye(3).tolist() * 2, {"up": (0, 0, 0)}, "up"),
+        (np.eye(3).tolist() * 2, {"approach": (0, 0, 2)}, "parallel"),
+        (np.eye(3).tolist() * 2, {"orientations": np.zeros((6, 4))}, "zero quaternion"),
+        (np.eye(3).tolist() * 2, {"orientations": np.ones((5, 4))}, r"\(6, 4\)"),
+    ],
+)
+def test_malformed_input_is_a_clear_error(positions, kwargs, match):
+    with pytest.raises(InputError, match=match):
+        imfurn.fit_track(positions, source="my.csv", **kwargs)
+
+
+def test_errors_name_the_source():
+    with pytest.raises(InputError, match=r"^my\.csv"):
+        imfurn.fit_track(np.zeros((2, 3)), source="my.csv")
+
+
+def test_articulation_json_round_trip_after_a_fit():
+    st = synthetic_track("drawer", np.random.default_rng(0))
+    art = imfurn.fit_track(st.positions, orientations=st.orientations)
+    back = imfurn.Articulation.model_validate_json(art.model_dump_json())
+    assert np.allclose(back.axis, art.axis) and back.kind == art.kind
+    assert back.q_range == pytest.approx(art.q_range)
