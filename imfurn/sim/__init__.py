@@ -36,3 +36,23 @@ __all__ = [
     "project",
     "room_meshes",
 ]
+
+from imfurn.sim.session import SimTruth, random_furniture, simulate_session  # noqa: E402
+from imfurn.sim.teacher import (  # noqa: E402
+    OdometryModel,
+    TeacherStyle,
+    TeachTruth,
+    Unreachable,
+    simulate_teaching,
+)
+
+__all__ += [
+    "OdometryModel",
+    "SimTruth",
+    "TeachTruth",
+    "TeacherStyle",
+    "Unreachable",
+    "random_furniture",
+    "simulate_session",
+    "simulate_teaching",
+]

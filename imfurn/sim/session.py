@@ -1,0 +1,451 @@
+"""Whole simulated teaching sessions: random furniture, laser scan, two images and the log.
+
+:func:`simulate_session` does what a robot and a person do in section III-B of the paper:
+
+1. a random piece of furniture of the asked kind stands 0.6–1.0 m in front of the robot, whose
+   camera and tilting laser see it;
+2. before teaching, the robot scans it (tilting laser; points in the LASER frame at sample 0)
+   and takes an image (camera at sample 0);
+3. a simulated person teaches the opening (:func:`imfurn.sim.teacher.simulate_teaching`);
+4. with the arm back at rest, the robot takes the second image (camera at the last sample),
+   showing the furniture open.
+
+Nothing here names a furniture kind: the kind's plugin gives the articulation of the random
+board (``articulation_for_board``) and its motion (``board_motion``), and the furniture's
+shape follows from that motion — a board that slides out along its normal pulls a drawer box,
+any other board moves alone in front of the carcass; the handle goes where the board moves the
+most (or on its trailing edge when the whole board translates alike).
+
+World frame: z up, floor at z = 0, the robot starting at the origin facing +x; the odometry
+reads (0, 0, 0) there.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imfurn.errors import InputError
+from imfurn.io.session import TeachSession, robot_reference
+from imfurn.models import Articulation, BoardGeometry
+from imfurn.plugins import KindRegistry, default_registry
+from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
+from imfurn.sim.furniture import Furniture, FurnitureSpec
+from imfurn.sim.sensors import (
+    Camera,
+    CameraIntrinsics,
+    LaserScan,
+    Lighting,
+    RenderSettings,
+    TiltingLaser,
+)
+from imfurn.sim.teacher import TeacherStyle, TeachTruth, Unreachable, simulate_teaching
+
+__all__ = ["SimTruth", "random_furniture", "simulate_session"]
+
+_ATTEMPTS = 12
+_TEXTURE_POOL = 8
+#: a random teaching that opened less than this fraction of the asked opening is redrawn
+_MIN_OPENED = 0.3
+
+
+@functools.lru_cache(maxsize=4)
+def _camera(intrinsics: CameraIntrinsics, settings: RenderSettings | None) -> Camera:
+    return Camera(intrinsics, settings)
+
+
+@dataclass(frozen=True, eq=False)
+class SimTruth:
+    """Ground truth of a simulated session (WORLD frame).
+
+    ``teach`` holds the per-sample truth (base, hand and handle poses, phases, the kind's
+    articulation in the board and world frames); ``furniture`` the simulated furniture (meshes,
+    board corners at any q); ``scan`` the laser scan with its true ``T_world_laser``;
+    ``T_world_camera`` the true camera poses of the captures ``before`` and ``after``.
+    """
+
+    kind: str
+    variant: str
+    seed: int
+    furniture: Furniture
+    teach: TeachTruth
+    scan: LaserScan
+    T_world_camera: dict[str, np.ndarray]
+    lighting: Lighting
+    board: BoardGeometry
+
+    @property
+    def articulation_world(self) -> Articulation:
+        """The kind's articulation in the world, ``q_range`` = the taught range."""
+        return self.teach.articulation_world
+
+    @property
+    def articulation_board(self) -> Articulation:
+        """The kind's articulation in the board frame (= furniture frame F)."""
+        return self.teach.articulation_board
+
+    @property
+    def opening(self) -> float:
+        return self.teach.opening
+
+
+# --------------------------------------------------------------------------------------------
+# random furniture of any kind
+# --------------------------------------------------------------------------------------------
+
+
+def _motion_class(registry: KindRegistry, art: Articulation) -> tuple[bool, np.ndarray, bool]:
+    """(rotates, unit translation direction of the board centre, pulls out along x)."""
+    q = 0.25 * float(art.q_range[1]) if art.q_range[1] > 0 else 0.1
+    D = registry.board_motion(art, q)
+    cos = np.clip((np.trace(D[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+    rotates = math.acos(cos) > 1e-3
+    t = D[:3, 3]
+    n = float(np.linalg.norm(t))
+    d = t / n if n > 1e-9 else np.zeros(3)
+    return rotates, d, (not rotates and abs(d[0]) > 0.9 and d[0] > 0)
+
+
+def _wood(rng: np.random.Generator) -> tuple[int, int, int]:
+    """A random BGR wood or paint colour."""
+    if rng.random() < 0.7:  # wood: brown-orange in BGR
+        base = np.array([60.0, 110.0, 170.0]) * rng.uniform(0.7, 1.25)
+    else:  # paint: a muted colour
+        base = 0.35 * rng.uniform(40, 230, 3) + 0.65 * rng.uniform(90, 220)
+    return tuple(int(v) for v in np.clip(base + rng.normal(0, 10, 3), 20, 240))  # type: ignore[return-value]
+
+
+def random_furniture(
+    kind: str,
+    rng: np.random.Generator,
+    *,
+    registry: KindRegistry | None = None,
+    variant: str | None = None,
+) -> tuple[FurnitureSpec, BoardGeometry, Articulation]:
+    """A random piece of furniture of ``kind`` standing 0.6–1.0 m in front of the origin.
+
+    Returns its spec (frame F placed in the WORLD), the board's geometry and the kind's
+    articulation in the ``board`` frame.  The variant (e.g. the hinge side) is drawn from the
+    kind's ``variants`` unless given.
+    """
+    reg = registry or default_registry()
+    info = reg.kinds().get(kind)
+    if info is None:
+        reg.owner(kind)  # raises UnknownKind with the list of known kinds
+        raise AssertionError  # pragma: no cover
+    var = variant if variant is not None else str(rng.choice(info.variants))
+    if var not in info.variants:
+        raise InputError(
+            f"kind {kind!r} has variants {info.variants}, not {var!r}", field="variant"
+        )
+    thick = float(rng.uniform(0.016, 0.022))
+    probe = BoardGeometry(width=0.5, height=0.5, thickness=thick, depth=0.45, variant=var)
+    rotates, tdir, pulls_out = _motion_class(reg, reg.articulation_for_board(kind, probe))
+    if pulls_out:  # a drawer-like front: wide, low, a drawer box behind
+        w, h = rng.uniform(0.35, 0.65), rng.uniform(0.14, 0.30)
+        handle_type = "bar" if rng.random() < 0.8 else "knob"
+        orient = "horizontal"
+    else:  # a door-like front moving alone
+        w, h = rng.uniform(0.35, 0.6), rng.uniform(0.4, 0.75)
+        handle_type = "bar" if rng.random() < 0.7 else "knob"
+        orient = "vertical"
+    diam = rng.uniform(0.010, 0.016) if handle_type == "bar" else rng.uniform(0.022, 0.035)
+    length = rng.uniform(0.09, 0.16)
+    ey = diam / 2 if (handle_type == "knob" or orient == "vertical") else length / 2
+    ez = diam / 2 if (handle_type == "knob" or orient == "horizontal") else length / 2
+    margin_y = w / 2 - ey - 0.02
+    hz = float(np.clip(rng.uniform(-0.1, 0.25) * h, -(h / 2 - ez - 0.02), h / 2 - ez - 0.02))
+    # where the handle goes: the point of the board that moves the most, or the trailing edge
+    art_c = reg.articulation_for_board(
+        kind,
+        BoardGeometry(
+            width=w, height=h, thickness=thick, handle=(0.0, hz), depth=0.45, variant=var
+        ),
+    )
+    ys = np.array([-margin_y * rng.uniform(0.8, 1.0), 0.0, margin_y * rng.uniform(0.8, 1.0)])
+    if pulls_out:
+        hy = float(rng.uniform(-0.03, 0.03) * w)
+    elif rotates:
+        D = reg.board_motion(art_c, 0.25 * float(art_c.q_range[1]))
+        pts = np.stack([np.full(3, 0.03), ys, np.full(3, hz)], axis=1)
+        moved = np.linalg.norm(pts @ D[:3, :3].T + D[:3, 3] - pts, axis=1)
+        hy = float(ys[int(np.argmax(moved))])
+    elif abs(tdir[1]) > 0.5:
+        hy = float(ys[0] if tdir[1] > 0 else ys[2])  # trailing edge
+    else:
+        hy = 0.0
+    hy = float(np.clip(hy, -margin_y, margin_y))
+    handle_height = float(rng.uniform(0.45, 1.0))
+    hb = handle_height - hz
+    hb = max(hb, h / 2 + 0.06)  # keep the board off the floor
+    top_extra = rng.uniform(0.03, 0.25)
+    frame_w = rng.uniform(0.02, 0.05)
+    carcass_depth = float(rng.uniform(0.38, 0.55))
+    protrusion = 0.0 if pulls_out else thick
+    spec_kw = dict(
+        board_width=float(w),
+        board_height=float(h),
+        board_thickness=thick,
+        board_height_above_floor=float(hb),
+        board_protrusion=protrusion,
+        gap=float(rng.uniform(0.002, 0.005)),
+        carcass_width=float(w + 2 * frame_w),
+        carcass_height=float(hb + h / 2 + top_extra),
+        carcass_depth=carcass_depth,
+        handle_type=handle_type,
+        handle_orientation=orient,
+        handle_position=(hy, float(hz)),
+        handle_length=float(length),
+        handle_diameter=float(diam),
+        handle_standoff=float(rng.uniform(0.028, 0.045)),
+        moving_body="drawer_box" if pulls_out else "board",
+        board_color=_wood(rng),
+        carcass_color=_wood(rng),
+        handle_color=tuple(int(v) for v in rng.uniform(50, 180) * np.ones(3)),
+        wall_color=tuple(
+            int(v) for v in np.clip(rng.uniform(170, 235) + rng.normal(0, 6, 3), 0, 255)
+        ),
+        floor_color=tuple(
+            int(v) for v in np.clip(rng.uniform(110, 180) + rng.normal(0, 8, 3), 0, 255)
+        ),
+        # a small pool of texture seeds: procedural textures are cached per seed
+        texture_seed=int(rng.integers(0, _TEXTURE_POOL)),
+    )
+    # placement: the board's face 0.6–1.0 m ahead, facing the robot
+    dist = float(rng.uniform(0.6, 1.0))
+    lateral = float(rng.uniform(-0.12, 0.12))
+    yaw = math.pi + float(rng.uniform(-0.25, 0.25))
+    spec0 = FurnitureSpec(pose=(dist, lateral, yaw), joint_range=(0.0, 1.0), **spec_kw)
+    depth = spec0.effective_drawer_depth if pulls_out else carcass_depth
+    board = BoardGeometry(
+        width=float(w),
+        height=float(h),
+        thickness=thick,
+        handle=(hy, float(hz)),
+        depth=float(depth),
+        variant=var,
+    )
+    art = reg.articulation_for_board(kind, board)
+    q_max = float(art.q_range[1])
+    if pulls_out:
+        q_max = min(q_max, spec0.effective_drawer_depth - 0.02)
+    spec = spec0.model_copy(update={"joint_range": (0.0, q_max)})
+    spec = FurnitureSpec.model_validate(spec.model_dump())
+    return spec, board, art
+
+
+def _board_from_spec(spec: FurnitureSpec, variant: str) -> BoardGeometry:
+    depth = spec.effective_drawer_depth if spec.moving_body == "drawer_box" else spec.carcass_depth
+    return BoardGeometry(
+        width=spec.board_width,
+        height=spec.board_height,
+        thickness=spec.board_thickness,
+        handle=spec.handle_position,
+        depth=depth,
+        variant=variant,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# sensors
+# --------------------------------------------------------------------------------------------
+
+
+def _laser_for(furniture: Furniture, T_world_laser: np.ndarray) -> TiltingLaser:
+    """A tilting laser whose tilt range covers the furniture (1 degree between scan lines)."""
+    lo, hi = furniture.spec.carcass_bounds
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    T = furniture.T_world_furniture
+    pw = corners @ T[:3, :3].T + T[:3, 3]
+    Ti = np.linalg.inv(T_world_laser)
+    pl = pw @ Ti[:3, :3].T + Ti[:3, 3]
+    elev = np.degrees(np.arctan2(pl[:, 2], np.hypot(pl[:, 0], pl[:, 1])))
+    tmin = float(np.clip(math.floor(-elev.max() - 4.0), -85.0, 0.0))
+    tmax = float(np.clip(math.ceil(-elev.min() + 4.0), 5.0, 85.0))
+    if tmax - tmin < 20.0:
+        tmin = tmax - 20.0
+    return TiltingLaser(tilt_min_deg=tmin, tilt_max_deg=tmax, n_lines=int(tmax - tmin) + 1)
+
+
+def _in_image(k: CameraIntrinsics, T_world_camera: np.ndarray, pts: np.ndarray, m: float) -> bool:
+    Ti = np.linalg.inv(T_world_camera)
+    p = pts @ Ti[:3, :3].T + Ti[:3, 3]
+    if np.any(p[:, 2] <= 0.05):
+        return False
+    u = k.fx * p[:, 0] / p[:, 2] + k.cx
+    v = k.fy * p[:, 1] / p[:, 2] + k.cy
+    return bool(np.all((u >= m) & (u <= k.width - 1 - m) & (v >= m) & (v <= k.height - 1 - m)))
+
+
+# --------------------------------------------------------------------------------------------
+# the session
+# --------------------------------------------------------------------------------------------
+
+
+def _robot_parts(
+    robot: RobotSpec | MobileManipulator | str | Path | None,
+) -> tuple[MobileManipulator, str, RobotSpec | None]:
+    """(robot model, reference for the log, spec to embed or None)."""
+    if robot is None:
+        spec = bundled_robot_spec()
+    elif isinstance(robot, MobileManipulator):
+        spec = robot.spec
+    elif isinstance(robot, RobotSpec):
+        spec = robot
+    elif isinstance(robot, (str, Path)):
+        spec = RobotSpec.load(robot)
+    else:
+        raise InputError(
+            f"expected a RobotSpec, a spec path or a MobileManipulator, got {type(robot).__name__}",
+            field="robot",
+        )
+    model = robot if isinstance(robot, MobileManipulator) else MobileManipulator(spec)
+    ref = robot_reference(spec)
+    embed = None if ref.startswith("package://") else spec.resolved()
+    return model, ref, embed
+
+
+def simulate_session(
+    kind: str,
+    *,
+    seed: int = 0,
+    robot: RobotSpec | MobileManipulator | str | Path | None = None,
+    furniture: FurnitureSpec | None = None,
+    opening: float | None = None,
+    variant: str | None = None,
+    registry: KindRegistry | None = None,
+    intrinsics: CameraIntrinsics | None = None,
+    render: RenderSettings | None = None,
+    style: TeacherStyle | None = None,
+) -> tuple[TeachSession, SimTruth]:
+    """Simulate one whole teaching session of a piece of furniture of ``kind``.
+
+    ``robot`` is a :class:`~imfurn.robot.RobotSpec`, a spec file path or a built
+    :class:`~imfurn.robot.MobileManipulator` (default: the bundled robot).  ``furniture``
+    fixes the furniture (its pose in the WORLD; default: random, see
+    :func:`random_furniture`), ``variant`` the kind's variant (default: random, or the first
+    one for a given furniture), ``opening`` the joint coordinate to open to (m or rad; default
+    45–85 % of the joint range).  The same ``seed`` gives the same session.
+
+    Returns the :class:`~imfurn.io.session.TeachSession` (what the robot recorded: log,
+    ``scan.npy`` points in the LASER frame at sample 0, ``before`` image at sample 0, ``after``
+    image at the last sample) and the :class:`SimTruth`.  Raises
+    :class:`~imfurn.sim.teacher.Unreachable` when the robot cannot do it (for a given
+    furniture; random furniture is redrawn).
+    """
+    reg = registry or default_registry()
+    info = reg.kinds().get(kind)
+    if info is None:
+        reg.owner(kind)  # raises UnknownKind
+    model, ref, embed = _robot_parts(robot)
+    rng = np.random.default_rng(seed)
+    k = intrinsics or CameraIntrinsics()
+    q_start = model.configuration(0.0, 0.0, 0.0)
+    T_cam0 = model.camera_pose(q_start) if model.camera_frame else None
+    last_exc: Exception | None = None
+    for _ in range(_ATTEMPTS if furniture is None else 1):
+        if furniture is None:
+            spec, board, art = random_furniture(kind, rng, registry=reg, variant=variant)
+        else:
+            var = variant if variant is not None else info.variants[0]  # type: ignore[union-attr]
+            spec = furniture
+            board = _board_from_spec(spec, var)
+            art = reg.articulation_for_board(kind, board)
+        furn = Furniture(spec, lambda q, a=art: reg.board_motion(a, q))
+        q_hi = float(spec.joint_range[1])
+        target = float(opening) if opening is not None else q_hi * float(rng.uniform(0.45, 0.85))
+        if furniture is None and T_cam0 is not None:
+            if not _in_image(k, T_cam0, furn.board_corners_world(0.0), 10.0):
+                last_exc = Unreachable("the camera does not see the whole board")
+                continue
+        try:
+            log, teach = simulate_teaching(
+                model,
+                furn,
+                art,
+                opening=min(target, q_hi),
+                rng=rng,
+                robot_ref=ref,
+                style=style,
+                intrinsics=k,
+            )
+        except Unreachable as exc:
+            last_exc = exc
+            if furniture is not None:
+                raise
+            continue
+        if furniture is None and teach.opening < _MIN_OPENED * teach.requested_opening:
+            # the person could hardly move it from where the robot stands: they would not
+            # call that a teaching, and neither do we (a given furniture keeps what it got)
+            last_exc = Unreachable(
+                f"the teacher opened only {teach.opening / teach.requested_opening:.0%} of "
+                "the asked opening"
+            )
+            continue
+        break
+    else:
+        raise Unreachable(
+            f"{model.name}: no random {kind} in {_ATTEMPTS} attempts could be taught"
+            + (f" (last: {last_exc})" if last_exc else "")
+        )
+    variant_used = board.variant
+
+    # sensors: the scan and the first image at sample 0, the second at the last sample
+    q0, qn = teach.q[0], teach.q[-1]
+    lighting = Lighting().varied(rng, 0.2)
+    if model.laser_frame is None or model.camera_frame is None:
+        raise InputError(
+            f"{model.name}: the robot spec needs a camera_frame and a laser_frame to simulate "
+            "a session",
+            field="robot",
+        )
+    T_wl = model.laser_pose(q0)
+    laser = _laser_for(furn, T_wl)
+    scan = laser.scan(furn.scene(0.0), T_wl, rng)
+    camera = _camera(k, render)
+    T_c0, T_c1 = model.camera_pose(q0), model.camera_pose(qn)
+    before = camera.render(furn.scene(0.0), T_c0, rng, lighting)
+    light_after = lighting.model_copy(
+        update={"exposure": lighting.exposure * float(rng.uniform(0.97, 1.03))}
+    )
+    after = camera.render(furn.scene(float(teach.furniture_q[-1])), T_c1, rng, light_after)
+    session = TeachSession.create(
+        log=log,
+        camera=k,
+        before=before,
+        after=after,
+        scan_points=scan.points_grid,
+        before_sample=0,
+        after_sample=len(log.samples) - 1,
+        scan_sample=0,
+        robot_spec=embed,
+        kind=kind,
+        metadata={
+            "simulated": True,
+            "seed": int(seed),
+            "variant": variant_used,
+            "scanner": {
+                "tilt_deg": [laser.tilt_min_deg, laser.tilt_max_deg],
+                "lines": laser.n_lines,
+                "beams": int(len(laser.beam_angles)),
+            },
+        },
+    )
+    truth = SimTruth(
+        kind=kind,
+        variant=variant_used,
+        seed=int(seed),
+        furniture=furn,
+        teach=teach,
+        scan=scan,
+        T_world_camera={"before": T_c0, "after": T_c1},
+        lighting=lighting,
+        board=board,
+    )
+    return session, truth
