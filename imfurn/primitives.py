@@ -92,15 +92,19 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
     )
     inl = circ.inliers if circ.inliers.sum() >= 3 else np.ones(len(P), dtype=bool)
     up = unit(track.up)
-    rel = P - circ.centre
-    rel -= np.outer(rel @ up, up)
+    centre, radius, residuals = circ.centre, circ.radius, circ.residuals
     i0 = _start_index(inl)
-    ref = unit(rel[i0]) if np.linalg.norm(rel[i0]) > 1e-9 else np.array([1.0, 0.0, 0.0])
-    ortho = np.cross(up, ref)
-    ang = np.unwrap(np.arctan2(rel @ ortho, rel @ ref))
-    ang = ang - ang[i0]
+    ang = _arc_angles(P, centre, up, i0)
     k = max(1, min(3, int(inl.sum()) // 5))
     sign = 1.0 if np.median(ang[inl][-k:]) >= 0 else -1.0
+    if track.orientations is not None:
+        better = _hinge_from_turning(P, track.orientations, inl, up, sign * ang, i0)
+        if better is not None and min_radius <= better[1] <= max_radius:
+            centre, radius = better
+            residuals = _circle_residuals(P, centre, radius, up)
+            ang = _arc_angles(P, centre, up, i0)
+    rel = P - centre
+    rel -= np.outer(rel @ up, up)
     q = sign * ang
     axis = sign * up
     params: dict[str, float | str] = {"swept_deg": float(np.degrees(np.ptp(q[inl])))}
@@ -116,14 +120,89 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
     return KindFit(
         joint_type="revolute",
         axis=axis,
-        origin=circ.centre,
-        residuals=circ.residuals,
+        origin=centre,
+        residuals=residuals,
         q=q,
         n_params=4,  # hinge position (2), radius, height
-        radius=circ.radius,
-        scale=circ.radius,
+        radius=radius,
+        scale=radius,
         params=params,
     )
+
+
+def _arc_angles(P: np.ndarray, centre: np.ndarray, up: np.ndarray, i0: int) -> np.ndarray:
+    """Unwrapped angle (rad) of each point about the vertical through ``centre``, 0 at ``i0``,
+    counter-clockwise about ``up``."""
+    rel = P - centre
+    rel -= np.outer(rel @ up, up)
+    ref = unit(rel[i0]) if np.linalg.norm(rel[i0]) > 1e-9 else unit(np.cross(up, [1.0, 0, 0]))
+    ortho = np.cross(up, ref)
+    ang = np.unwrap(np.arctan2(rel @ ortho, rel @ ref))
+    return ang - ang[i0]
+
+
+def _circle_residuals(P: np.ndarray, centre: np.ndarray, r: float, up: np.ndarray) -> np.ndarray:
+    """3D distance of each point to the circle of radius ``r`` about the vertical at ``centre``
+    (at the height of ``centre``)."""
+    rel = P - centre
+    h = rel @ up
+    radial = np.linalg.norm(rel - np.outer(h, up), axis=1) - r
+    return np.hypot(radial, h)
+
+
+#: how far (rad) the hand's own turning may disagree with the arc before it is not trusted
+_TURN_TOLERANCE = np.radians(8.0)
+
+
+def _hinge_from_turning(
+    P: np.ndarray,
+    R: np.ndarray,
+    inliers: np.ndarray,
+    up: np.ndarray,
+    q_arc: np.ndarray,
+    i0: int,
+) -> tuple[np.ndarray, float] | None:
+    """The hinge from the hand's positions AND its turning: ``(centre, radius)`` or None.
+
+    A hand that holds a door's knob turns with the door, so its yaw gives the door angle of
+    every sample directly; with the angles known, ``p_i = c + Rot(up, ψ_i) w`` is linear in
+    the hinge ``c`` and the lever ``w``.  That is far better conditioned than the circle's
+    curvature over a short arc, which a few millimetres of smooth hand compliance bend.
+    Used only when the hand turned as the arc did (``q_arc``: the arc's angles, positive in
+    the opening sense, about ``up``); a hand that slipped about the knob is ignored.
+    """
+    idx = np.flatnonzero(inliers)
+    if len(idx) < 4:
+        return None
+    Rrel = np.einsum("nij,kj->nik", R, R[i0])  # R_i R_0^T: the turn since the first inlier
+    x0 = np.cross(up, unit(np.cross([0.0, 0.0, 1.0], up)) if abs(up[2]) < 0.9 else [1.0, 0, 0])
+    x0 = unit(x0 - (x0 @ up) * up)
+    y0 = np.cross(up, x0)
+    rx = Rrel @ x0
+    psi = np.unwrap(np.arctan2(rx @ y0, rx @ x0))
+    psi = psi - psi[i0]
+    sign = 1.0 if float(psi[idx] @ q_arc[idx]) >= 0 else -1.0  # q_arc may turn about -up
+    lag = np.median(sign * psi[idx] - q_arc[idx])
+    if np.ptp(psi[idx]) < np.radians(10.0):
+        return None
+    if np.max(np.abs(sign * psi[idx] - q_arc[idx] - lag)) > max(
+        _TURN_TOLERANCE, 0.15 * np.ptp(q_arc[idx])
+    ):
+        return None
+    # least squares in the plane perpendicular to up: [I | Rot(psi)] (c, w) = p
+    ex = x0
+    ey = y0
+    uv = np.column_stack([P[idx] @ ex, P[idx] @ ey])
+    c, s = np.cos(psi[idx]), np.sin(psi[idx])
+    n = len(idx)
+    A = np.zeros((2 * n, 4))
+    A[0::2, 0], A[1::2, 1] = 1.0, 1.0
+    A[0::2, 2], A[0::2, 3] = c, -s
+    A[1::2, 2], A[1::2, 3] = s, c
+    sol, *_ = np.linalg.lstsq(A, uv.reshape(-1), rcond=None)
+    height = float(np.mean(P[idx] @ up))
+    centre = sol[0] * ex + sol[1] * ey + height * up
+    return centre, float(np.hypot(sol[2], sol[3]))
 
 
 def half_normal_log_prior(angle_deg: float, sigma_deg: float, confidence: float) -> float:

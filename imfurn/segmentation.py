@@ -34,6 +34,10 @@ SETTLE = 3
 RETREAT = 0.12
 #: A track without a return is the handling alone: a kind must explain this much of its path.
 MIN_COVERAGE = 0.75
+#: A retreat has started once the hand is this far (m) from the release point ...
+RETREAT_STARTED = 0.01
+#: ... and has ended at the first sample that draws back less than this (m).
+RETREAT_STEP = 0.002
 #: "Slow": below this fraction of the track's median speed.
 SLOW_FRACTION = 0.6
 
@@ -41,17 +45,28 @@ SLOW_FRACTION = 0.6
 def phases_from_handle(positions: np.ndarray, start: int, stop: int) -> Phases:
     """The five phases around a handling phase ``[start, stop)``.
 
-    Insert: the samples just before ``start`` within :data:`CONTACT_RADIUS` of the grasp point;
-    release: the samples just after ``stop`` within that distance of the release point.
+    Insert: the samples just before ``start`` within :data:`CONTACT_RADIUS` of the grasp point,
+    back to where the hand paused before moving in (the end of the approach);
+    release: the samples just after ``stop`` within that distance of the release point while
+    the hand draws back from it.
     """
     P = np.asarray(positions, dtype=np.float64)
     n = len(P)
     a = start
-    while a > 0 and np.linalg.norm(P[a - 1] - P[start]) < CONTACT_RADIUS:
+    prev, last_step = 0.0, 0.0
+    while a > 0 and (d := float(np.linalg.norm(P[a - 1] - P[start]))) < CONTACT_RADIUS:
+        step = d - prev
+        if prev > RETREAT_STARTED and step < max(RETREAT_STEP, last_step / 3):
+            break  # going back in time, the hand was slowing into the pre-grasp pose: approach
+        prev, last_step = d, step
         a -= 1
     b = stop
     last = P[stop - 1]
-    while b < n and np.linalg.norm(P[b] - last) < CONTACT_RADIUS:
+    prev = 0.0
+    while b < n and (d := float(np.linalg.norm(P[b] - last))) < CONTACT_RADIUS:
+        if prev > RETREAT_STARTED and d < prev + RETREAT_STEP:
+            break  # the hand has stopped drawing back: the return begins
+        prev = d
         b += 1
     return Phases(
         approach=(0, a),
@@ -64,14 +79,18 @@ def phases_from_handle(positions: np.ndarray, start: int, stop: int) -> Phases:
 
 def handle_from_gripper(gripper: np.ndarray) -> tuple[int, int] | None:
     """``[start, stop)`` of the longest run with the gripper closed, or None if the signal shows
-    no clear closing (less than 5 mm between open and closed)."""
+    no clear closing (less than 5 mm between open and closed).
+
+    Closed means within a fifth of the stroke of the fully closed reading: the samples taken
+    while the fingers are still closing or already opening belong to insert and release.
+    """
     g = np.asarray(gripper, dtype=np.float64)
     if len(g) < 3 or not np.all(np.isfinite(g)):
         return None
     lo, hi = np.percentile(g, 5), np.percentile(g, 95)
     if hi - lo < 0.005:
         return None
-    closed = g < 0.5 * (lo + hi)
+    closed = g < lo + 0.2 * (hi - lo)
     runs = _runs(closed)
     if not runs:
         return None
