@@ -52,8 +52,8 @@ def test_fit_track_whitespace_file_with_options(tmp_path, capsys):
     a = ",".join(str(v) for v in st.approach)
     code, out, _ = run(capsys, "fit-track", str(f), "--approach", a, "--json")
     assert code == 0 and json.loads(out)["kind"] == "drawer"
-    code, out, _ = run(capsys, "fit-track", str(f), "--kind", "rotating_door")
-    assert code == 1  # a straight pull is no door
+    code, out, _ = run(capsys, "fit-track", str(f), "--kind", "sliding_door", "--approach", a)
+    assert code == 1  # a pull along the approach is no sliding door
 
 
 @pytest.mark.parametrize(

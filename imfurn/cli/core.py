@@ -1,53 +1,40 @@
-"""The ``imfurn`` command.
-
-Exit codes: 0 success, 1 a furniture motion no kind explains (``fit-track``), 2 bad input (one
-line on stderr saying what and where).
-"""
+"""Core commands: ``imfurn plugins`` and ``imfurn fit-track``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from imfurn.errors import ImfurnError, InputError, NoKindFits
-
-EXIT_OK = 0
-EXIT_NO_KIND = 1
-EXIT_BAD_INPUT = 2
-
-Command = Callable[[argparse.Namespace], int]
-_COMMANDS: dict[str, Command] = {}
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, vector
+from imfurn.errors import NoKindFits
 
 
-def _vector(text: str) -> tuple[float, float, float]:
-    """``X,Y,Z`` on the command line."""
-    try:
-        parts = [float(p) for p in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z numbers, got {text!r}") from None
-    if len(parts) != 3 or not np.all(np.isfinite(parts)):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z, got {text!r}")
-    return parts[0], parts[1], parts[2]
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``plugins`` and ``fit-track``."""
+    p = sub.add_parser("plugins", help="list the furniture-kind plugins and their status")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(handler=_plugins)
 
-
-def command(name: str) -> Callable[[Command], Command]:
-    """Register a sub-command handler."""
-
-    def deco(fn: Command) -> Command:
-        _COMMANDS[name] = fn
-        return fn
-
-    return deco
+    p = sub.add_parser("fit-track", help="fit a hand track (CSV / text) and print its kind")
+    p.add_argument("file", help="columns x y z [qx qy qz qw], optional header, optional t")
+    p.add_argument("--up", type=vector, default=(0.0, 0.0, 1.0), help="gravity-up X,Y,Z")
+    p.add_argument(
+        "--approach",
+        type=vector,
+        default=None,
+        help="direction X,Y,Z in which the hand approached the furniture",
+    )
+    p.add_argument("--kind", default=None, help="fit this kind only")
+    p.add_argument("--json", action="store_true", help="print the Articulation as JSON")
+    p.set_defaults(handler=_fit_track)
 
 
 # ----------------------------------------------------------------------------- plugins
 
 
-@command("plugins")
 def _plugins(args: argparse.Namespace) -> int:
     from imfurn.plugins import default_registry
 
@@ -72,7 +59,6 @@ def _plugins(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- fit-track
 
 
-@command("fit-track")
 def _fit_track(args: argparse.Namespace) -> int:
     from imfurn.io.tracks import read_track
     from imfurn.teaching import analyse_track
@@ -125,55 +111,3 @@ def _fit_track(args: argparse.Namespace) -> int:
 
 def _fmt(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:+.3f}" for x in v) + ")"
-
-
-# ----------------------------------------------------------------------------- main
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``imfurn`` command."""
-    from imfurn import __version__
-
-    parser = argparse.ArgumentParser(
-        prog="imfurn",
-        description="Learn to open furniture from one demonstration (IM-model).",
-    )
-    parser.add_argument("--version", action="version", version=f"imfurn {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    p = sub.add_parser("plugins", help="list the furniture-kind plugins and their status")
-    p.add_argument("--json", action="store_true", help="print JSON")
-
-    p = sub.add_parser("fit-track", help="fit a hand track (CSV / text) and print its kind")
-    p.add_argument("file", help="columns x y z [qx qy qz qw], optional header, optional t")
-    p.add_argument("--up", type=_vector, default=(0.0, 0.0, 1.0), help="gravity-up X,Y,Z")
-    p.add_argument(
-        "--approach",
-        type=_vector,
-        default=None,
-        help="direction X,Y,Z in which the hand approached the furniture",
-    )
-    p.add_argument("--kind", default=None, help="fit this kind only")
-    p.add_argument("--json", action="store_true", help="print the Articulation as JSON")
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``imfurn`` command; returns the exit code."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: usage errors exit 2 with a message already printed
-        return int(exc.code or 0)
-    try:
-        return _COMMANDS[args.command](args)
-    except InputError as exc:
-        print(f"imfurn: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ImfurnError as exc:
-        print(f"imfurn: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

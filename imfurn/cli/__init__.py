@@ -1,0 +1,56 @@
+"""The ``imfurn`` command.
+
+Each area of the library adds its sub-commands from its own module here (``add_commands``).
+Exit codes: 0 success, 1 a furniture motion no kind explains or a plan that failed, 2 bad input
+(one line on stderr saying what and where).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_NO_KIND, EXIT_OK
+from imfurn.errors import ImfurnError
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_NO_KIND", "EXIT_OK", "build_parser", "main"]
+
+#: command modules, in the order their commands appear in ``imfurn --help``
+_MODULES = ("core", "session", "board", "plan")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``imfurn`` command."""
+    from imfurn import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="imfurn",
+        description="Learn to open furniture from one demonstration (IM-model).",
+    )
+    parser.add_argument("--version", action="version", version=f"imfurn {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in _MODULES:
+        try:
+            module = importlib.import_module(f"imfurn.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"imfurn.cli.{name}":
+                raise
+            continue
+        module.add_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``imfurn`` command; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors exit 2 with a message already printed
+        return int(exc.code or 0)
+    try:
+        return int(args.handler(args))
+    except ImfurnError as exc:
+        print(f"imfurn: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT

@@ -1,0 +1,7 @@
+"""``python -m imfurn.cli``."""
+
+import sys
+
+from imfurn.cli import main
+
+sys.exit(main())

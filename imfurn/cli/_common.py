@@ -1,0 +1,28 @@
+"""Shared pieces of the ``imfurn`` command: exit codes and argument types."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+EXIT_OK = 0
+EXIT_NO_KIND = 1  # a motion no furniture kind explains / a plan that failed
+EXIT_BAD_INPUT = 2
+
+
+def floats(text: str, n: int, names: str) -> tuple[float, ...]:
+    """``n`` comma-separated finite numbers, e.g. ``X,Y,Z``; an argparse type error otherwise."""
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {names} numbers, got {text!r}") from None
+    if len(parts) != n or not np.all(np.isfinite(parts)):
+        raise argparse.ArgumentTypeError(f"expected {n} finite numbers {names}, got {text!r}")
+    return tuple(parts)
+
+
+def vector(text: str) -> tuple[float, float, float]:
+    """``X,Y,Z`` on the command line."""
+    x, y, z = floats(text, 3, "X,Y,Z")
+    return x, y, z

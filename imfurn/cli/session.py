@@ -1,0 +1,103 @@
+"""Session commands: ``imfurn simulate`` (a simulated teaching bundle) and ``imfurn model``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import uuid
+from pathlib import Path
+
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK
+from imfurn.errors import InputError, NoKindFits
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` and ``model``."""
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a teaching session of a furniture kind and write its bundle",
+        description="Writes DIR/session.json, before.png, after.png, scan.npy and "
+        "DIR/teaching.png (top view with the phases, and the two camera images).",
+    )
+    p.add_argument("kind", help="furniture kind (see `imfurn plugins`)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same session)")
+    p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
+    p.add_argument("--out", default=None, help="bundle folder (default: session-KIND-SEED)")
+    p.add_argument("--force", action="store_true", help="replace an existing bundle")
+    p.set_defaults(handler=_simulate)
+
+    p = sub.add_parser(
+        "model",
+        help="build the IM-model of the furniture taught in a session bundle",
+        description="Reads a session bundle (docs/formats.md) and writes the IM-model as JSON.",
+    )
+    p.add_argument("bundle", help="session bundle folder")
+    p.add_argument("--kind", default=None, help="fit this kind only (default: select)")
+    p.add_argument("--out", default=None, help="model file (default: BUNDLE/model.json)")
+    p.add_argument("--json", action="store_true", help="print the model as JSON")
+    p.set_defaults(handler=_model)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from imfurn.session_figure import teaching_figure
+    from imfurn.sim import simulate_session
+
+    out = Path(args.out or f"session-{args.kind}-{args.seed}")
+    if out.exists() and not args.force:
+        raise InputError("already exists (pass --force to replace it)", source=str(out))
+    session, truth = simulate_session(args.kind, seed=args.seed, robot=args.robot)
+    session.save(out, overwrite=args.force)
+    fig = teaching_figure(session, truth.teach.phases, out / "teaching.png")
+    art = truth.articulation_world
+    unit, scale = ("m", 1.0) if art.joint_type == "prismatic" else ("deg", 57.29577951308232)
+    print(
+        f"wrote {out}/ ({session.n_samples} samples, {truth.variant} {args.kind}, "
+        f"opened {truth.opening * scale:.2f} {unit}) and {fig.name}"
+    )
+    return EXIT_OK
+
+
+def _model(args: argparse.Namespace) -> int:
+    from imfurn.io.session import TeachSession
+    from imfurn.modeling import build_model
+
+    bundle = Path(args.bundle)
+    session = TeachSession.load(bundle)
+    try:
+        model = build_model(session, kind=args.kind, source=str(bundle))
+    except NoKindFits as exc:
+        print(f"imfurn: {bundle}: {exc}", file=sys.stderr)
+        return EXIT_NO_KIND
+    out = Path(args.out) if args.out else bundle / "model.json"
+    text = model.model_dump_json(indent=1)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        tmp.write_text(text + "\n", encoding="utf-8")
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    if args.json:
+        print(text)
+        return EXIT_OK
+    art = model.articulation
+    lo, hi = art.q_range
+    rng = f"{(hi - lo):.3f} m" if art.joint_type == "prismatic" else f"{(hi - lo) * 57.2958:.1f}°"
+    print(f"kind        {model.kind} ({art.joint_type}, plugin {model.provenance['plugin']})")
+    print(
+        f"opening     {rng}; fit rms {art.rms * 1000:.1f} mm, "
+        f"{art.n_inliers}/{art.n_samples} inliers"
+    )
+    if art.radius is not None:
+        side = art.params.get("hinge_side", "?")
+        print(f"hinge       radius {art.radius:.3f} m, on the {side}")
+    ph = model.provenance["phases"]
+    print("phases      " + ", ".join(f"{k} {a}..{b - 1}" for k, (a, b) in ph.items() if b > a))
+    if model.board.width is not None:
+        print(f"board       {model.board.width:.3f} x {model.board.height:.3f} m")
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+__all__ = ["add_commands"]
