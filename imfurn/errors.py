@@ -71,3 +71,7 @@ class RobotError(ImfurnError):
 
 class PlanningError(ImfurnError):
     """The planner was given inputs it cannot work with (not: a plan that failed)."""
+
+
+class StoreError(ImfurnError):
+    """A model store cannot be opened or read: not a store, corrupt, or a missing entry."""
