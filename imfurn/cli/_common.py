@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
+
+from imfurn.errors import FormatError
+from imfurn.models import IMModel
 
 EXIT_OK = 0
 EXIT_NO_KIND = 1  # a motion no furniture kind explains / a plan that failed
@@ -26,3 +31,17 @@ def vector(text: str) -> tuple[float, float, float]:
     """``X,Y,Z`` on the command line."""
     x, y, z = floats(text, 3, "X,Y,Z")
     return x, y, z
+
+
+def read_model(path: str) -> IMModel:
+    """An IM-model JSON file, or a FormatError naming the file and the bad field."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise FormatError(f"cannot read: {exc.strerror}", source=path) from exc
+    try:
+        return IMModel.model_validate_json(text)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(p) for p in err["loc"]) or None
+        raise FormatError(f"not an IM-model: {err['msg']}", source=path, field=field) from exc

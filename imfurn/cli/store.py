@@ -7,10 +7,7 @@ import os
 import uuid
 from pathlib import Path
 
-from pydantic import ValidationError
-
-from imfurn.cli._common import EXIT_OK
-from imfurn.errors import FormatError
+from imfurn.cli._common import EXIT_OK, read_model
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -42,25 +39,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     q.set_defaults(handler=_get)
 
 
-def _read_model(path: str):
-    from imfurn.models import IMModel
-
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FormatError(f"cannot read: {exc.strerror}", source=path) from exc
-    try:
-        return IMModel.model_validate_json(text)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(p) for p in err["loc"]) or None
-        raise FormatError(f"not an IM-model: {err['msg']}", source=path, field=field) from exc
-
-
 def _put(args: argparse.Namespace) -> int:
     from imfurn.store import ModelStore
 
-    model = _read_model(args.model)
+    model = read_model(args.model)
     version = ModelStore(args.db).put(args.furniture_id, model, note=args.note)
     print(f"{args.furniture_id} version {version} ({model.kind})")
     return EXIT_OK

@@ -1,0 +1,42 @@
+"""``imfurn export-urdf``: the furniture of an IM-model as URDF."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import uuid
+from pathlib import Path
+
+from imfurn.cli._common import EXIT_OK, read_model
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``export-urdf``."""
+    p = sub.add_parser(
+        "export-urdf",
+        help="write the model's furniture as URDF (carcass, board, one joint)",
+        description="For pinocchio, PyBullet, MuJoCo (URDF import) or MoveIt. The root link is "
+        "the model's furniture frame; the joint has the taught limits.",
+    )
+    p.add_argument("model", help="model.json (from `imfurn model`)")
+    p.add_argument("--out", required=True, help="URDF file to write")
+    p.add_argument("--name", default="furniture", help="robot name in the URDF")
+    p.set_defaults(handler=_export)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from imfurn.export import joint_from_motion, to_urdf
+
+    model = read_model(args.model)
+    text = to_urdf(model, name=args.name)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    j = joint_from_motion(model)
+    print(f"wrote {out} ({model.kind}: {j.type} joint, {j.lower:.3f} .. {j.upper:.3f})")
+    return EXIT_OK

@@ -1,0 +1,176 @@
+"""Export an IM-model's furniture as URDF: a carcass, a board link and one joint.
+
+The joint is read off the kind's own board motion ``D(q)`` (the plugin's ``board_motion``
+hook), not off the kind's name, so a third-party kind exports as the built-in ones do: a motion
+that is a pure translation along a fixed axis becomes a prismatic joint, a rotation about a
+fixed line a revolute joint, and anything else (a motion no single URDF joint can make) is
+refused.  The result is checked: the exported joint must reproduce ``D(q)`` over the taught
+range within 0.1 mm / 0.01°.
+
+Frames: the URDF's root link ``furniture`` is the model's furniture frame (origin at the grasp
+with the furniture closed, x out of the board, z up).  The board link's frame sits on the joint
+axis; its geometry is placed so that at ``q = 0`` it is where the model says the board is.
+Sizes: the board from ``model.board`` when perception measured it, else a nominal board around
+the grasp; the carcass is a nominal box behind the board (the model does not know its depth).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from imfurn.errors import InputError
+from imfurn.geometry import invert, unit
+from imfurn.models import IMModel
+from imfurn.plugins import KindRegistry, default_registry
+
+__all__ = ["ExportError", "URDFJoint", "joint_from_motion", "to_urdf"]
+
+#: board size (m) assumed when the model has no measured board
+NOMINAL_BOARD = (0.40, 0.30)
+BOARD_THICKNESS = 0.02
+CARCASS_DEPTH = 0.40
+_CHECK_POS = 1e-4  # m
+_CHECK_ROT = np.radians(0.01)
+
+
+class ExportError(InputError):
+    """The model's motion cannot be written as the asked format (e.g. no single URDF joint)."""
+
+
+@dataclass(frozen=True)
+class URDFJoint:
+    """One URDF joint in the furniture frame: ``type`` ("prismatic" | "revolute"), a point on
+    its axis (``origin``, m), the unit ``axis`` and the limits (m or rad)."""
+
+    type: str
+    origin: np.ndarray
+    axis: np.ndarray
+    lower: float
+    upper: float
+
+    def motion(self, q: float) -> np.ndarray:
+        """``D(q)`` that this joint makes, in the furniture frame."""
+        from imfurn.geometry import prismatic_motion, revolute_motion
+
+        if self.type == "prismatic":
+            return prismatic_motion(self.axis, q)
+        return revolute_motion(self.axis, self.origin, q)
+
+
+def _rotation_angle(R: np.ndarray) -> float:
+    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> URDFJoint:
+    """The single joint that makes the model's board motion over its taught range."""
+    reg = registry or default_registry()
+    art = model.articulation
+    lo, hi = (float(v) for v in art.q_range)
+    if not hi > lo:
+        raise ExportError(f"the taught range {art.q_range} is empty", field="articulation.q_range")
+    qs = np.linspace(lo, hi, 9)
+    q_ref = hi if abs(hi) >= abs(lo) else lo
+    D = reg.board_motion(art, q_ref)
+    angle = _rotation_angle(D[:3, :3])
+    if angle < 1e-6:  # translation: the direction per unit q
+        step = D[:3, 3] / q_ref
+        joint = URDFJoint("prismatic", np.zeros(3), unit(step), lo, hi)
+        scale = float(np.linalg.norm(step))
+        if abs(scale - 1.0) > 1e-6:
+            raise ExportError(
+                f"the board moves {scale:.3f} m per unit of q; URDF prismatic joints move 1",
+                field="articulation",
+            )
+    else:  # rotation: axis from the rotation, a point on it from the fixed points of D
+        w = np.array([D[2, 1] - D[1, 2], D[0, 2] - D[2, 0], D[1, 0] - D[0, 1]])
+        axis = unit(w)
+        if abs(angle - abs(q_ref)) > 1e-6:
+            raise ExportError(
+                f"the board turns {np.degrees(angle):.2f}° at q = {q_ref:.4f}; URDF revolute "
+                "joints turn 1 rad per unit q",
+                field="articulation",
+            )
+        if q_ref < 0:
+            axis = -axis
+        # points p with D p = p: (I - R) p = t, least squares (the axis direction is free)
+        p, *_ = np.linalg.lstsq(np.eye(3) - D[:3, :3], D[:3, 3], rcond=None)
+        p = p - (p @ axis) * axis  # the point of the axis closest to the furniture origin
+        joint = URDFJoint("revolute", p, axis, lo, hi)
+    for q in qs:
+        E = invert(joint.motion(float(q))) @ reg.board_motion(art, float(q))
+        if np.linalg.norm(E[:3, 3]) > _CHECK_POS or _rotation_angle(E[:3, :3]) > _CHECK_ROT:
+            raise ExportError(
+                f"the {art.kind} board's motion is not a single "
+                f"{joint.type} joint (off by {np.linalg.norm(E[:3, 3]) * 1000:.2f} mm at "
+                f"q = {q:.3f}); URDF cannot express it",
+                field="articulation",
+            )
+    return joint
+
+
+def _fmt(v: np.ndarray) -> str:
+    return " ".join(f"{float(x):.9g}" for x in v)
+
+
+def board_box(model: IMModel) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, size) of the board as a box in the furniture frame at ``q = 0``."""
+    b = model.board
+    if b.corners is not None and len(b.corners) >= 4:
+        C = np.asarray(b.corners, dtype=np.float64)
+        lo, hi = C.min(axis=0), C.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        size = np.maximum(hi - lo, BOARD_THICKNESS)
+        centre[0] -= BOARD_THICKNESS / 2  # the corners are on the outer face
+        size[0] = BOARD_THICKNESS
+        return centre, size
+    w, h = (b.width, b.height) if b.width and b.height else NOMINAL_BOARD
+    # the grasp is at the furniture origin, a few cm in front of the board's face
+    return np.array([-0.04 - BOARD_THICKNESS / 2, 0.0, 0.0]), np.array([BOARD_THICKNESS, w, h])
+
+
+def to_urdf(
+    model: IMModel, *, name: str = "furniture", registry: KindRegistry | None = None
+) -> str:
+    """The URDF text of the model's furniture (see the module docstring)."""
+    joint = joint_from_motion(model, registry)
+    centre, size = board_box(model)
+    carcass_centre = centre - np.array([BOARD_THICKNESS / 2 + CARCASS_DEPTH / 2, 0.0, 0.0])
+    carcass_size = np.array([CARCASS_DEPTH, size[1] + 0.04, size[2] + 0.04])
+    # the board link's frame is the joint frame (on the axis); its geometry is offset back
+    board_xyz = centre - joint.origin
+    mass = 1000.0 * float(np.prod(size)) * 0.6  # wood, for simulators that want inertia
+    inertia = mass / 12.0 * np.array(
+        [size[1] ** 2 + size[2] ** 2, size[0] ** 2 + size[2] ** 2, size[0] ** 2 + size[1] ** 2]
+    )
+
+    def box(xyz: np.ndarray, sz: np.ndarray) -> str:
+        geo = f'<geometry><box size="{_fmt(sz)}"/></geometry>'
+        org = f'<origin xyz="{_fmt(xyz)}" rpy="0 0 0"/>'
+        return f"<visual>{org}{geo}</visual><collision>{org}{geo}</collision>"
+
+    effort, velocity = (100.0, 0.5) if joint.type == "prismatic" else (50.0, 1.0)
+    lines = [
+        '<?xml version="1.0"?>',
+        f"<!-- imfurn export: {model.kind} ({joint.type}), furniture frame = root link; "
+        f"taught range {joint.lower:.6g} .. {joint.upper:.6g} -->",
+        f"<robot name={quoteattr(name)}>",
+        '  <link name="furniture"/>',
+        '  <joint name="carcass_fixed" type="fixed"><parent link="furniture"/>'
+        '<child link="carcass"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>',
+        f'  <link name="carcass">{box(carcass_centre, carcass_size)}</link>',
+        f'  <joint name="{model.kind}_joint" type="{joint.type}">'
+        '<parent link="carcass"/><child link="board"/>'
+        f'<origin xyz="{_fmt(joint.origin)}" rpy="0 0 0"/>'
+        f'<axis xyz="{_fmt(joint.axis)}"/>'
+        f'<limit lower="{joint.lower:.9g}" upper="{joint.upper:.9g}" effort="{effort}" '
+        f'velocity="{velocity}"/></joint>',
+        f'  <link name="board">{box(board_xyz, size)}'
+        f'<inertial><origin xyz="{_fmt(board_xyz)}" rpy="0 0 0"/><mass value="{mass:.6g}"/>'
+        f'<inertia ixx="{inertia[0]:.6g}" ixy="0" ixz="0" iyy="{inertia[1]:.6g}" iyz="0" '
+        f'izz="{inertia[2]:.6g}"/></inertial></link>',
+        "</robot>",
+    ]
+    return "\n".join(lines) + "\n"
