@@ -38,6 +38,47 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the model as JSON")
     p.set_defaults(handler=_model)
 
+    p = sub.add_parser(
+        "import-bag",
+        help="assemble a session bundle from a ROS 1 / ROS 2 bag (extra: imfurn[ros])",
+        description="Joint states and odometry resampled every --period s; the first and last "
+        "image are the before and after captures; the first point cloud is the scan.",
+    )
+    p.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag folder")
+    p.add_argument("--out", required=True, help="bundle folder to write")
+    p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
+    p.add_argument("--period", type=float, default=0.3, help="sampling period, s")
+    p.add_argument("--kind", default=None, help="furniture kind, when known")
+    for field, default in BAG_TOPICS.items():
+        p.add_argument(f"--{field.replace('_', '-')}", default=default,
+                       help=f"default: {default}")
+    p.set_defaults(handler=_import_bag)
+
+
+#: topic options of import-bag and their defaults (imfurn.io.rosbag.BagTopics)
+BAG_TOPICS = {
+    "joint_states": "/joint_states",
+    "odometry": "/odom",
+    "image": "/camera/image_raw",
+    "camera_info": "/camera/camera_info",
+    "points": "/scan_cloud",
+    "gripper_joint": None,
+}
+
+
+def _import_bag(args: argparse.Namespace) -> int:
+    from imfurn.io.rosbag import BagTopics, session_from_bag
+
+    out = Path(args.out)
+    if out.exists():
+        raise InputError("already exists", source=str(out))
+    topics = BagTopics(**{k: getattr(args, k) for k in BAG_TOPICS})
+    session = session_from_bag(args.bag, robot=args.robot, topics=topics, period=args.period,
+                               kind=args.kind)
+    session.save(out)
+    print(f"wrote {out}/ ({session.n_samples} samples)")
+    return EXIT_OK
+
 
 def _simulate(args: argparse.Namespace) -> int:
     from imfurn.session_figure import teaching_figure
