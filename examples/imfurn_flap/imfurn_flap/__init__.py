@@ -1,7 +1,7 @@
 """imfurn kind ``flap``: a board that turns about a horizontal hinge at its lower or upper edge
 (an oven door, a bureau flap, a lift-up wall-cabinet door).
 
-A complete third-party kind in ~80 lines: it builds on the core's robust plane and circle fits.
+A complete third-party kind in ~80 lines: it builds on the core's robust line and circle fits.
 """
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn.fitting import KindFit, Track
-from imfurn.geometry import axis_angle_to, fit_circle, fit_plane, revolute_motion, unit
+from imfurn.geometry import fit_circle, fit_line, revolute_motion, unit
 from imfurn.hookspecs import hookimpl
 from imfurn.models import Articulation, BoardGeometry, KindInfo
 
 KIND = "flap"
-PRIORS = {"min_radius": 0.1, "max_radius": 1.0, "min_swept_deg": 10.0, "max_tilt_deg": 15.0}
+PRIORS = {"min_radius": 0.1, "max_radius": 1.0, "min_swept_deg": 10.0}
 
 
 @hookimpl
@@ -38,11 +38,12 @@ def imfurn_fit(kind: str, track: Track) -> KindFit | None:
     if kind != KIND:
         return None
     P = track.positions
-    plane = fit_plane(P, threshold=track.threshold, seed=track.rng)
-    # the hinge is horizontal: the arc's plane is vertical, its normal horizontal
-    axis = plane.normal - (plane.normal @ track.up) * track.up
-    tilt = np.degrees(axis_angle_to(plane.normal, axis)) if np.linalg.norm(axis) > 1e-6 else 90
-    axis = unit(axis) if np.linalg.norm(axis) > 1e-6 else unit(np.cross(track.up, [1.0, 0, 0]))
+    up = unit(track.up)
+    # the hinge is horizontal, so the arc lies in a vertical plane: seen from above, the hand
+    # moves along a straight line, perpendicular to the hinge
+    flat = P - np.outer(P @ up, up)
+    line = fit_line(flat, threshold=track.threshold, seed=track.rng)
+    axis = unit(np.cross(up, line.direction))
     circ = fit_circle(
         P,
         axis=axis,
@@ -67,8 +68,8 @@ def imfurn_fit(kind: str, track: Track) -> KindFit | None:
         scale=circ.radius,
         params={"swept_deg": float(np.degrees(np.ptp(q)))},
     )
-    if tilt > PRIORS["max_tilt_deg"]:
-        fit.reason = f"the arc's plane leans {tilt:.0f}° from vertical"
+    if line.inliers.mean() < 0.6:
+        fit.reason = "seen from above, the motion is no straight line: the hinge is not level"
     elif circ.radius >= PRIORS["max_radius"] * 0.999 or circ.radius <= PRIORS["min_radius"]:
         fit.reason = f"radius {circ.radius:.2f} m is not a flap's"
     elif fit.params["swept_deg"] < PRIORS["min_swept_deg"]:
