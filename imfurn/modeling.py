@@ -64,9 +64,11 @@ def build_model(
     kind: str | None = None,
     registry: KindRegistry | None = None,
     source: str = "session",
+    board: bool = True,
 ) -> IMModel:
-    """The IM-model of the furniture taught in ``session`` (articulation, grasp, instructed
-    trajectory in the furniture frame; the board model is filled by perception)."""
+    """The IM-model of the furniture taught in ``session``: articulation, grasp and instructed
+    trajectory in the furniture frame, and (``board=True``) the front board found by
+    :func:`imfurn.perception.front_board` from the two images and the scan."""
     reg = registry or default_registry()
     traj = hand_trajectory(session)
     P = traj.positions
@@ -105,7 +107,7 @@ def build_model(
         ],
         "robot": session.log.robot,
     }
-    return IMModel(
+    model = IMModel(
         kind=art.kind,
         articulation=art,
         grasp=grasp,
@@ -113,3 +115,8 @@ def build_model(
         T_teach_furniture=T_odom_f,
         provenance=provenance,
     )
+    if board and session.images and session.scan_points is not None:
+        from imfurn.perception import front_board
+
+        model.board = front_board(session, model, registry=reg)
+    return model

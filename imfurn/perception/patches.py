@@ -1,0 +1,153 @@
+"""Laser scan -> triangle patches (stage 1 of the front-board model, paper section III-C).
+
+The tilting laser measures scan lines (one per tilt angle), each a fan of beams.  An organised
+scan ``(lines, beams, 3)`` is triangulated along its own grid: every cell of two neighbouring
+lines and two neighbouring beams gives two triangles.  Triangles that span a depth discontinuity
+(an edge longer than :data:`DISCONTINUITY` times the median cell size, scaled by range) are
+dropped, so a board, the carcass behind its gap and the wall stay separate patches.  An
+unorganised scan ``(M, 3)`` is triangulated by a Delaunay triangulation of its viewing
+directions (azimuth, elevation) and filtered the same way.
+
+Frames: the input points are in the SCAN frame (origin at the laser's centre); the mesh is
+returned in the frame ``T_out_scan`` maps to (the odometry frame in the pipeline).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial import Delaunay, QhullError
+
+from imfurn.errors import InputError
+
+__all__ = ["DISCONTINUITY", "scan_mesh"]
+
+#: an edge longer than this many median cell sizes (at its range) breaks the surface: at the
+#: default a step of more than ~4 degrees x range, while surfaces seen down to ~15 degrees of
+#: grazing incidence stay whole
+DISCONTINUITY = 4.0
+_MIN_EDGE = 0.01  # m: edges shorter than this are never a discontinuity
+
+
+def _keep_triangles(P: np.ndarray, F: np.ndarray, ratio: float) -> np.ndarray:
+    """Mask of triangles ``F`` (indices into ``P``, scan frame) with no edge across a depth
+    discontinuity: the longest edge shorter than ``ratio`` x range x the median over all
+    triangles of longest edge / range (the angular size of a cell)."""
+    a, b, c = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
+    e2 = np.stack(
+        [
+            np.einsum("ij,ij->i", a - b, a - b),
+            np.einsum("ij,ij->i", b - c, b - c),
+            np.einsum("ij,ij->i", c - a, c - a),
+        ],
+        axis=1,
+    )
+    r2 = np.einsum("ij,ij->i", P, P)
+    rmin = np.sqrt(np.maximum(np.minimum(np.minimum(r2[F[:, 0]], r2[F[:, 1]]), r2[F[:, 2]]), 1e-12))
+    emin, emax = np.sqrt(e2.min(axis=1)), np.sqrt(e2.max(axis=1))
+    rel = emax / rmin  # on a smooth surface facing the laser: the cell's diagonal
+    spacing = float(np.median(rel)) if len(rel) else 0.0
+    limit = np.maximum(_MIN_EDGE, ratio * spacing * rmin)
+    return (emax <= limit) & (emin > 1e-9)
+
+
+def _grid_faces(valid: np.ndarray) -> np.ndarray:
+    """Two triangles per grid cell whose three vertices are valid; indices into the flat grid."""
+    n_l, n_b = valid.shape
+    idx = np.arange(n_l * n_b).reshape(n_l, n_b)
+    i00, i01 = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    i10, i11 = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    v = valid.ravel()
+    t1 = np.stack([i00, i10, i01], axis=1)
+    t2 = np.stack([i01, i10, i11], axis=1)
+    F = np.concatenate([t1, t2])
+    return F[v[F].all(axis=1)]
+
+
+def _direction_faces(P: np.ndarray) -> np.ndarray:
+    """Delaunay triangulation of the viewing directions (azimuth, elevation) of ``P``."""
+    az = np.arctan2(P[:, 1], P[:, 0])
+    el = np.arctan2(P[:, 2], np.hypot(P[:, 0], P[:, 1]))
+    try:
+        return Delaunay(np.stack([az, el], axis=1)).simplices.astype(np.int64)
+    except (QhullError, ValueError):
+        return np.zeros((0, 3), np.int64)
+
+
+def scan_mesh(
+    points: np.ndarray,
+    T_out_scan: np.ndarray | None = None,
+    *,
+    discontinuity: float = DISCONTINUITY,
+    view: tuple[np.ndarray, np.ndarray, int, int] | None = None,
+) -> trimesh.Trimesh:
+    """Triangle patches of a laser scan, in the frame of ``T_out_scan`` (default: scan frame).
+
+    Parameters
+    ----------
+    points
+        ``(L, B, 3)`` organised scan (scan line x beam; NaN = no return) or ``(M, 3)`` points,
+        metres, in the SCAN frame (ranges are measured from its origin).
+    T_out_scan
+        ``(4, 4)`` pose of the scan frame in the output frame (e.g. ``T_odom_scan``).
+    discontinuity
+        Edge-length limit in median sample spacings; see the module docstring.
+    view
+        ``(K, T_out_camera, width, height)``: keep only points a camera with that matrix and
+        pose (optical frame, in the output frame) sees inside its image (plus a 5 % margin);
+        the rest cannot carry an image quadrangle.  Needs ``T_out_scan``.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Not processed (vertex order kept); may be empty (0 faces) when nothing is measured.
+
+    Raises
+    ------
+    InputError
+        ``points`` has the wrong shape or ``T_out_scan`` is not a 4x4 transform.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim not in (2, 3) or P.shape[-1] != 3:
+        raise InputError(
+            f"expected (lines, beams, 3) or (M, 3) points, got shape {P.shape}", field="scan_points"
+        )
+    T = None
+    if T_out_scan is not None:
+        T = np.asarray(T_out_scan, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError("T_out_scan must be a finite 4x4 transform", field="T_out_scan")
+    flat = P.reshape(-1, 3)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(flat).all(axis=1) & (np.einsum("ij,ij->i", flat, flat) > 1e-12)
+    V = np.where(valid[:, None], flat, 0.0)
+    Vout = V if T is None else V @ T[:3, :3].T + T[:3, 3]
+    if view is not None:
+        valid &= _in_view(Vout, *view)
+    if P.ndim == 3:
+        grid = valid.reshape(P.shape[:2])
+        F = _grid_faces(grid) if min(P.shape[:2]) >= 2 else np.zeros((0, 3), np.int64)
+    else:
+        idx = np.flatnonzero(valid)
+        F = idx[_direction_faces(V[idx])] if len(idx) >= 3 else np.zeros((0, 3), np.int64)
+    if len(F):
+        F = F[_keep_triangles(V, F, discontinuity)]
+    if len(F) == 0:
+        return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), process=False)
+    used = np.zeros(len(V), bool)
+    used[F.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return trimesh.Trimesh(Vout[used], remap[F], process=False)
+
+
+def _in_view(X: np.ndarray, K: np.ndarray, T_out_camera: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Mask of points ``X`` (output frame) in front of the camera and inside its image + 5 %."""
+    Ti = np.linalg.inv(np.asarray(T_out_camera, dtype=np.float64))
+    p = X @ Ti[:3, :3].T + Ti[:3, 3]
+    z = p[:, 2]
+    ok = z > 0.05
+    zs = np.where(ok, z, 1.0)
+    u = K[0, 0] * p[:, 0] / zs + K[0, 2]
+    v = K[1, 1] * p[:, 1] / zs + K[1, 2]
+    mu, mv = 0.05 * w, 0.05 * h
+    return ok & (u >= -mu) & (u <= w - 1 + mu) & (v >= -mv) & (v <= h - 1 + mv)

@@ -1,0 +1,471 @@
+"""Front-board selection by predicted motion (paper section III-D, Fig. 4 right, Fig. 10 III-IV).
+
+Every 3D contour candidate is moved the way the kind's plugin says the board moved while it was
+taught (``registry.board_motion(articulation, q_taught)``), projected into the image taken after
+teaching and scored against that image's edges with an **oriented, truncated chamfer distance**:
+for samples along each predicted side, the distance (OpenCV distance transform) to the nearest
+Canny edge pixel of about the same direction, truncated at :data:`TRUNCATE` px.  A small search
+over image shifts (and rotations of a degree or two) absorbs the error of the after-capture's
+camera pose (odometry drift while the robot was led around).  The match of a candidate is the
+mean of its mean side match and its weakest side's match (over the sides at least
+:data:`MIN_SIDE_VISIBLE` inside the image; at least two): a contour is only as good as its
+worst side.
+
+Cues the paper did not use: the grasp point must lie on the board (inside the rectangle, a
+handle's standoff in front of it) and so move with it, and the board faces the robot (its normal
+is the furniture frame's x axis).  Candidates are ranked by
+``match + BEFORE_WEIGHT * match_before + GRASP_WEIGHT * grasp + NORMAL_WEIGHT * facing + prior``
+(``match_before``: the same chamfer score of the unmoved contour in the before image; ``prior``:
+scores of the earlier stages, see :func:`imfurn.perception.board.front_board`); those
+whose match reaches :data:`KEEP_MATCH` and that carry the grasp are kept; the best-scored kept
+candidate is the board.
+
+Frames: candidates and the articulation are in the FURNITURE frame (board closed, q = 0);
+``T_ref_furniture`` and ``T_ref_camera`` place it and the after-camera (optical frame) in a common
+reference frame (the odometry frame).  Pixels are those of the after image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from imfurn.errors import InputError
+from imfurn.models import Articulation
+from imfurn.perception.segments import N_BINS, direction_bin, edge_bins, work_image
+from imfurn.plugins import KindRegistry, default_registry
+
+__all__ = [
+    "CONTRAST_OFFSET",
+    "EdgeField",
+    "Selection",
+    "edge_field",
+    "grasp_support",
+    "select_board",
+    "side_contrast",
+]
+
+TRUNCATE = 5.0  # px (working image): chamfer distances are truncated here
+SAMPLE_STEP = 5.0  # px between contour samples
+MAX_SAMPLES_PER_SIDE = 30
+SHIFT_RANGE = 12  # px: +- search window for the after-camera's pose error
+SHIFT_COARSE = 4  # px: coarse step of the shift search (then +-2 px at 1 px)
+SHIFT_PENALTY = 0.004  # match lost per px of shift (prefers the unshifted prediction on ties)
+ROTATIONS_DEG = (-1.5, 0.0, 1.5)  # image rotations tried (camera roll / yaw error)
+MAX_AFTER = 12  # the after image is searched for this many candidates, best prior first
+ROTATION_PENALTY = 2.0  # px of shift one degree of rotation costs as much as
+MIN_VISIBLE = 0.5  # fraction of the predicted contour that must fall inside the image
+MIN_SIDE_VISIBLE = 0.3  # a side with less of it inside the image is left out of the match
+BEFORE_SHIFT = 1  # px: search window in the before image (the candidates come from it)
+BEFORE_WEIGHT = 1.0
+KEEP_MATCH = 0.45  # a candidate is kept when its match reaches this ...
+KEEP_GRASP = 0.5  # ... and its grasp support this
+GRASP_WEIGHT = 0.5
+NORMAL_WEIGHT = 0.1
+GRASP_STANDOFF = (-0.015, 0.09)  # m: the grasp point's distance in front of the board face
+GRASP_MARGIN = 0.02  # m: how far outside the rectangle the grasp may lie
+GRASP_SIGMA = 0.02  # m: soft fall-off of the grasp support beyond the limits
+EDGE_CANNY = (20.0, 50.0)  # Canny thresholds of the after image's edges
+
+
+class EdgeField:
+    """Oriented distance maps of an image (working frame, see :mod:`.segments`), computed per
+    direction bin when first needed.
+
+    :meth:`distance` ``(b)`` (``(h, w)`` float32) is the distance in px (OpenCV distance
+    transform) to the nearest Canny edge pixel whose direction bin is within one of ``b``;
+    ``scale`` maps input pixels to working pixels (``p_work = (p + 0.5) * scale - 0.5``);
+    ``bins`` holds the direction bin of each edge pixel (255 elsewhere).
+    """
+
+    def __init__(self, bins: np.ndarray, scale: float) -> None:
+        self.bins = bins
+        self.scale = float(scale)
+        self._dist = np.empty((N_BINS, *bins.shape), np.float32)
+        self._done = np.zeros(N_BINS, bool)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.bins.shape  # type: ignore[return-value]
+
+    @property
+    def canny(self) -> np.ndarray:
+        """``(h, w)`` uint8 edge image (255 on edges)."""
+        return np.where(self.bins != 255, 255, 0).astype(np.uint8)
+
+    def ensure(self, bins: np.ndarray) -> np.ndarray:
+        """Compute the distance maps of direction ``bins`` (any ints) if not done yet; returns
+        the ``(N_BINS, h, w)`` stack (only the computed maps are valid)."""
+        for b in np.unique(np.asarray(bins) % N_BINS).tolist():
+            if self._done[b]:
+                continue
+            e = self.bins
+            near = (e == b) | (e == (b - 1) % N_BINS) | (e == (b + 1) % N_BINS)
+            if near.any():
+                src = np.where(near, 0, 255).astype(np.uint8)
+                self._dist[b] = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_3)
+            else:
+                self._dist[b] = 1e3
+            self._done[b] = True
+        return self._dist
+
+    def distance(self, b: int) -> np.ndarray:
+        """Distance map to the edges of direction bin ``b`` +- 1."""
+        return self.ensure(np.array([b]))[int(b) % N_BINS]
+
+
+def edge_field(image: np.ndarray, canny: tuple[float, float] = EDGE_CANNY) -> EdgeField:
+    """The :class:`EdgeField` of a BGR or grey image (any size); raises
+    :class:`~imfurn.errors.InputError` for a non-image or one too small to hold edges."""
+    wi = work_image(image)
+    if wi is None:
+        raise InputError("image too small for edge detection", field="image")
+    return EdgeField(edge_bins(wi, canny), wi.scale)
+
+
+def _contour_samples(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples along the closed polygon ``uv`` (4, 2) (working px): points (m, 2), direction
+    bins (m,), side index (m,)."""
+    pts, bins, side = [], [], []
+    for k in range(4):
+        a, b = uv[k], uv[(k + 1) % 4]
+        d = b - a
+        L = float(np.hypot(*d))
+        if L < 1e-6:
+            continue
+        m = int(np.clip(L / SAMPLE_STEP, 3, MAX_SAMPLES_PER_SIDE))
+        t = (np.arange(m) + 0.5) / m
+        pts.append(a + t[:, None] * d)
+        bins.append(np.full(m, direction_bin((d / L)[None])[0]))
+        side.append(np.full(m, k))
+    if not pts:
+        return np.zeros((0, 2)), np.zeros(0, np.intp), np.zeros(0, np.intp)
+    return np.concatenate(pts), np.concatenate(bins), np.concatenate(side)
+
+
+class _Contours:
+    """Contour samples of many quadrangles, concatenated (working px), for batched matching."""
+
+    def __init__(self, uvs: np.ndarray) -> None:
+        pts, bins, groups, cand = [], [], [], []
+        g = 0
+        for i, uv in enumerate(uvs):
+            p, b, s = _contour_samples(uv)
+            for k in np.unique(s):
+                sel = s == k
+                pts.append(p[sel])
+                bins.append(b[sel])
+                groups.append(np.full(int(sel.sum()), g))
+                cand.append(np.full(int(sel.sum()), i))
+                g += 1
+        self.n = len(uvs)
+        self.pts = np.concatenate(pts) if pts else np.zeros((0, 2))
+        self.bins = np.concatenate(bins) if bins else np.zeros(0, np.intp)
+        self.group = np.concatenate(groups) if groups else np.zeros(0, np.intp)
+        self.cand = np.concatenate(cand) if cand else np.zeros(0, np.intp)
+        self.g_start = np.flatnonzero(np.r_[True, self.group[1:] != self.group[:-1]])
+        self.g_count = np.diff(np.r_[self.g_start, len(self.group)])
+        self.g_cand = self.cand[self.g_start]
+        self.c_gstart = np.flatnonzero(np.r_[True, self.g_cand[1:] != self.g_cand[:-1]])
+        self.c_start = np.flatnonzero(np.r_[True, self.cand[1:] != self.cand[:-1]])
+        self.c_count = np.diff(np.r_[self.c_start, len(self.cand)])
+        self.present = np.unique(self.cand)  # candidates with samples, in order
+        self.centroid = np.array([uv.mean(axis=0) for uv in uvs]) if len(uvs) else np.zeros((0, 2))
+
+    def match(
+        self, ef: EdgeField, shifts: np.ndarray, angle: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``shifts`` (n, S, 2) per candidate -> match and visible fraction, both (n, S);
+        the contours are first rotated by ``angle`` (rad) about their centroids."""
+        S = shifts.shape[1]
+        m_out = np.zeros((self.n, S))
+        v_out = np.zeros((self.n, S))
+        if len(self.pts) == 0:
+            return m_out, v_out
+        pts = self.pts
+        if angle:
+            c = self.centroid[self.cand]
+            ca, sa = np.cos(angle), np.sin(angle)
+            r = pts - c
+            pts = c + np.stack([ca * r[:, 0] - sa * r[:, 1], sa * r[:, 0] + ca * r[:, 1]], 1)
+        h, w = ef.shape
+        dist = ef.ensure(self.bins)
+        P = pts[:, None, :] + shifts[self.cand]  # (M, S, 2)
+        x, y = P[..., 0], P[..., 1]
+        inside = (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
+        u = np.clip((x + 0.5).astype(np.intp), 0, w - 1)
+        v = np.clip((y + 0.5).astype(np.intp), 0, h - 1)
+        d = dist[self.bins[:, None], v, u]
+        s = np.where(inside, 1.0 - np.minimum(d, TRUNCATE) * (1.0 / TRUNCATE), 0.0)
+        # per side, over its samples inside the image; a side mostly outside is not judged
+        n_in = np.add.reduceat(inside.astype(np.float64), self.g_start, axis=0)  # (G, S)
+        per_side = np.add.reduceat(s, self.g_start, axis=0) / np.maximum(n_in, 1.0)
+        judged = n_in >= MIN_SIDE_VISIBLE * self.g_count[:, None]
+        n_judged = np.add.reduceat(judged.astype(np.float64), self.c_gstart, axis=0)
+        mean = np.add.reduceat(np.where(judged, per_side, 0.0), self.c_gstart, axis=0)
+        mean = mean / np.maximum(n_judged, 1.0)
+        low = np.minimum.reduceat(np.where(judged, per_side, np.inf), self.c_gstart, axis=0)
+        low = np.where(np.isfinite(low), low, 0.0)
+        vis = np.add.reduceat(inside.astype(np.float64), self.c_start, axis=0)
+        m_out[self.present] = np.where(n_judged >= 2, 0.5 * (mean + low), 0.0)
+        v_out[self.present] = vis / self.c_count[:, None]
+        return m_out, v_out
+
+
+def _grid(r: int, step: int) -> np.ndarray:
+    a = np.arange(-r, r + 1, step, dtype=np.float64)
+    return np.stack(np.meshgrid(a, a), axis=-1).reshape(-1, 2)
+
+
+def _search(
+    ef: EdgeField, uvs: np.ndarray, search: int, rotations: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Batched best (match, shift (n, 2), rotation (n,) rad, visible) of contours ``uvs``
+    (n, 4, 2) (working px): a coarse shift grid, then +-2 px at 1 px for each rotation."""
+    n = len(uvs)
+    cont = _Contours(uvs)
+    if search <= 0:
+        m, v = cont.match(ef, np.zeros((n, 1, 2)))
+        return m[:, 0], np.zeros((n, 2)), np.zeros(n), v[:, 0]
+    coarse = _grid(search, SHIFT_COARSE)
+    m, _ = cont.match(ef, np.broadcast_to(coarse, (n, *coarse.shape)))
+    m = m - SHIFT_PENALTY * np.hypot(coarse[:, 0], coarse[:, 1])[None]
+    best = coarse[np.argmax(m, axis=1)]  # (n, 2)
+    fine = best[:, None, :] + _grid(min(2, search), 1)[None]  # (n, F, 2)
+    out_m = np.full(n, -np.inf)
+    out_s, out_a, out_v = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
+    rows = np.arange(n)
+    for deg in rotations:
+        a = float(np.radians(deg))
+        m2, v2 = cont.match(ef, fine, a)
+        m2 = m2 - SHIFT_PENALTY * (
+            np.hypot(fine[..., 0], fine[..., 1]) + ROTATION_PENALTY * abs(deg)
+        )
+        k = np.argmax(m2, axis=1)
+        better = m2[rows, k] > out_m
+        out_m = np.where(better, m2[rows, k], out_m)
+        out_s[better] = fine[rows, k][better]
+        out_a[better] = a
+        out_v = np.where(better, v2[rows, k], out_v)
+    return out_m, out_s, out_a, out_v
+
+
+def _rotate(P: np.ndarray, c: np.ndarray, a: float) -> np.ndarray:
+    ca, sa = np.cos(a), np.sin(a)
+    R = np.array([[ca, -sa], [sa, ca]])
+    return (P - c) @ R.T + c
+
+
+def _project_corners(C: np.ndarray, K: np.ndarray, T_cam_x: np.ndarray) -> np.ndarray:
+    """Pixels ``(N, 4, 2)`` of corners ``C`` (N, 4, 3) in frame x; NaN behind the camera."""
+    P = C.reshape(-1, 3) @ T_cam_x[:3, :3].T + T_cam_x[:3, 3]
+    z = P[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([K[0, 0] * P[:, 0] / z + K[0, 2], K[1, 1] * P[:, 1] / z + K[1, 2]], axis=1)
+    uv[z <= 0.05] = np.nan
+    return uv.reshape(len(C), 4, 2)
+
+
+def grasp_support(
+    corners: np.ndarray, grasp: np.ndarray, normal: np.ndarray | None = None
+) -> float:
+    """How well the grasp point ``grasp`` (3,) sits on the board rectangle ``corners`` (4, 3)
+    (TL, TR, BR, BL, same frame): 1 inside the rectangle (plus :data:`GRASP_MARGIN`) and within
+    a handle's standoff (:data:`GRASP_STANDOFF`) in front of it, falling off smoothly outside."""
+    C = np.asarray(corners, dtype=np.float64)
+    c = C.mean(axis=0)
+    hx = C[1] - C[0]
+    vx = C[0] - C[3]
+    wd, ht = float(np.linalg.norm(hx)), float(np.linalg.norm(vx))
+    if wd < 1e-9 or ht < 1e-9:
+        return 0.0
+    hx, vx = hx / wd, vx / ht
+    n = np.cross(hx, vx) if normal is None else np.asarray(normal, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    off = np.asarray(grasp, dtype=np.float64) - c
+    a, b, dn = abs(off @ hx), abs(off @ vx), off @ n
+    ex = max(0.0, a - wd / 2 - GRASP_MARGIN) + max(0.0, b - ht / 2 - GRASP_MARGIN)
+    ex += max(0.0, GRASP_STANDOFF[0] - dn) + max(0.0, dn - GRASP_STANDOFF[1])
+    return float(np.exp(-0.5 * (ex / GRASP_SIGMA) ** 2))
+
+
+CONTRAST_OFFSET = 5.0  # px: colour is compared this far inside and outside each side
+CONTRAST_SCALE = 30.0  # BGR distance at which the contrast cue reaches 1/2
+
+
+def side_contrast(image: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Colour contrast across the sides of quadrangles ``(N, 4, 2)`` (TL, TR, BR, BL pixels of
+    ``image``): per side the median BGR distance between the (blurred) image
+    :data:`CONTRAST_OFFSET` px inside and outside it; per quadrangle its weakest side, mapped to
+    ``[0, 1)`` by ``c / (c + CONTRAST_SCALE)``.
+
+    A board's outline separates the board from something else; a line of the board's own
+    texture (wood grain, a groove) has the same material on both sides.
+    """
+    Q = np.asarray(quads, dtype=np.float64)
+    if Q.size == 0:
+        return np.zeros(0)
+    img = image if image.ndim == 3 else image[..., None]
+    blur = cv2.GaussianBlur(img, (0, 0), 2.0).astype(np.float32)
+    if blur.ndim == 2:
+        blur = blur[..., None]
+    h, w = blur.shape[:2]
+    t = np.linspace(0.1, 0.9, 12)
+    a = Q
+    b = np.roll(Q, -1, axis=1)
+    d = b - a  # (N, 4, 2)
+    L = np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-9)
+    nrm = np.stack([d[..., 1], -d[..., 0]], axis=-1) / L[..., None]  # outward (clockwise)
+    P = a[:, :, None, :] + t[None, None, :, None] * d[:, :, None, :]  # (N, 4, T, 2)
+    off = CONTRAST_OFFSET * nrm[:, :, None, :]
+
+    def sample(X: np.ndarray) -> np.ndarray:
+        u = np.clip(np.rint(X[..., 0]).astype(np.intp), 0, w - 1)
+        v = np.clip(np.rint(X[..., 1]).astype(np.intp), 0, h - 1)
+        return blur[v, u]
+
+    diff = np.linalg.norm(sample(P - off) - sample(P + off), axis=-1)  # (N, 4, T)
+    c = np.median(diff, axis=2).min(axis=1)
+    return c / (c + CONTRAST_SCALE)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Scores of the candidates, in their input order.
+
+    ``score`` the ranking score; ``match`` the edge match of the predicted contour in the after
+    image; ``match_before`` that of the unmoved contour in the before image (0 when not
+    given); ``grasp`` the grasp support; ``facing`` the cosine between the candidate's normal and
+    the furniture frame's x axis; ``kept`` the selection (the after image is searched only
+    for the :data:`MAX_AFTER` grasp-carrying candidates of highest other score, the rest have
+    ``match`` 0); ``predicted`` ``(N, 4, 2)`` the
+    predicted corners in after-image pixels, the best shift and rotation applied (NaN behind
+    the camera); ``shift`` ``(N, 2)`` that shift (px); ``visible`` the contour's fraction
+    inside the image; ``order`` the indices by descending score (the board is the first kept one).
+    """
+
+    score: np.ndarray
+    match: np.ndarray
+    match_before: np.ndarray
+    grasp: np.ndarray
+    facing: np.ndarray
+    kept: np.ndarray
+    predicted: np.ndarray
+    shift: np.ndarray
+    visible: np.ndarray
+    order: np.ndarray
+
+
+def select_board(
+    corners_furniture: np.ndarray,
+    articulation: Articulation,
+    q: float,
+    after: np.ndarray | EdgeField,
+    K: np.ndarray,
+    T_ref_camera: np.ndarray,
+    T_ref_furniture: np.ndarray,
+    *,
+    grasp: np.ndarray | None = None,
+    registry: KindRegistry | None = None,
+    before: np.ndarray | EdgeField | None = None,
+    T_ref_camera_before: np.ndarray | None = None,
+    prior: np.ndarray | None = None,
+) -> Selection:
+    """Score, rank and select front-board candidates by their predicted motion.
+
+    Parameters
+    ----------
+    corners_furniture
+        ``(N, 4, 3)`` candidate rectangles (TL, TR, BR, BL as seen from the front) in the
+        FURNITURE frame with the board closed.
+    articulation
+        The taught articulation, in the furniture frame.
+    q
+        Joint coordinate of the furniture when ``after`` was taken (the taught opening).
+    after
+        The after-teaching image (BGR/grey) or its :class:`EdgeField`.
+    K, T_ref_camera
+        The after-camera's matrix and optical-frame pose in the reference frame.
+    T_ref_furniture
+        The furniture frame in the reference frame.
+    grasp
+        Grasp point (3,) in the furniture frame (default: its origin).
+    registry
+        Kind registry giving the board motion (default: :func:`default_registry`).
+    before, T_ref_camera_before
+        The before image (or its :class:`EdgeField`) and its camera pose: the unmoved contour
+        is scored there too (within +-:data:`BEFORE_SHIFT` px), which separates the board
+        from near-duplicates (the opening, the board plus a strip of carcass) that the
+        after image cannot tell apart when the board is seen edge-on.
+    """
+    C = np.asarray(corners_furniture, dtype=np.float64)
+    if C.ndim != 3 or C.shape[1:] != (4, 3):
+        raise InputError(f"expected (N, 4, 3) corners, got {C.shape}", field="corners")
+    n = len(C)
+    reg = registry or default_registry()
+    ef = after if isinstance(after, EdgeField) else edge_field(after)
+    g = np.zeros(3) if grasp is None else np.asarray(grasp, dtype=np.float64)
+    empty = np.zeros(0)
+    if n == 0:
+        return Selection(
+            empty, empty, empty, empty, empty, np.zeros(0, bool), np.zeros((0, 4, 2)),
+            np.zeros((0, 2)), empty, np.zeros(0, np.intp),
+        )  # fmt: skip
+    D = reg.board_motion(articulation, float(q))
+    T_ref_camera = np.asarray(T_ref_camera, dtype=np.float64)
+    T_ref_furniture = np.asarray(T_ref_furniture, dtype=np.float64)
+    gs = np.array([grasp_support(c, g) for c in C])
+    nrm = np.cross(C[:, 1] - C[:, 0], C[:, 0] - C[:, 3])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    facing = nrm[:, 0]
+    match_before = np.zeros(n)
+    pre = GRASP_WEIGHT * gs + NORMAL_WEIGHT * np.clip(facing, 0.0, 1.0)
+    if before is not None and T_ref_camera_before is not None:
+        efb = before if isinstance(before, EdgeField) else edge_field(before)
+        uvb = _project_corners(C, K, np.linalg.inv(T_ref_camera_before) @ T_ref_furniture)
+        idx = np.flatnonzero((gs >= KEEP_GRASP) & np.isfinite(uvb).all(axis=(1, 2)))
+        if len(idx):
+            m, _, _, f = _search(efb, (uvb[idx] + 0.5) * efb.scale - 0.5, BEFORE_SHIFT, (0.0,))
+            match_before[idx] = np.where(f >= MIN_VISIBLE, np.maximum(m, 0.0), 0.0)
+        pre = pre + BEFORE_WEIGHT * match_before
+    if prior is not None:
+        pr = np.asarray(prior, dtype=np.float64)
+        if pr.shape != (n,):
+            raise InputError(f"prior must have shape ({n},), got {pr.shape}", field="prior")
+        pre = pre + pr
+    # the expensive search of the after image: only for the most promising grasp carriers
+    uv = _project_corners(C, K, np.linalg.inv(T_ref_camera) @ T_ref_furniture @ D)
+    match = np.zeros(n)
+    shift = np.zeros((n, 2))
+    vis = np.zeros(n)
+    pred = uv.copy()
+    ok = (gs >= KEEP_GRASP) & np.isfinite(uv).all(axis=(1, 2))
+    idx = np.array([i for i in np.argsort(-pre, kind="stable") if ok[i]][:MAX_AFTER], np.intp)
+    if len(idx):
+        uvw = (uv[idx] + 0.5) * ef.scale - 0.5
+        m, s, a, f = _search(ef, uvw, SHIFT_RANGE, ROTATIONS_DEG)
+        vis[idx] = f
+        good = f >= MIN_VISIBLE
+        match[idx] = np.where(good, np.maximum(m, 0.0), 0.0)
+        shift[idx] = np.where(good[:, None], s / ef.scale, 0.0)
+        for j, i in enumerate(idx):
+            if good[j]:
+                c = uvw[j].mean(axis=0)
+                pred[i] = (_rotate(uvw[j], c, float(a[j])) + s[j] + 0.5) / ef.scale - 0.5
+    score = match + pre
+    kept = (match >= KEEP_MATCH) & (gs >= KEEP_GRASP)
+    order = np.argsort(-score, kind="stable")
+    return Selection(
+        score=score,
+        match=match,
+        match_before=match_before,
+        grasp=gs,
+        facing=facing,
+        kept=kept,
+        predicted=pred,
+        shift=shift,
+        visible=vis,
+        order=order.astype(np.intp),
+    )

@@ -1,0 +1,120 @@
+"""Selection by predicted motion, against the simulator's truth (one session per kind)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imfurn.errors import InputError
+from imfurn.modeling import build_model
+from imfurn.perception import edge_field, grasp_support, select_board
+from imfurn.perception.select import KEEP_MATCH
+from imfurn.sim import simulate_session
+
+KINDS = ("drawer", "sliding_door", "rotating_door")
+
+
+@pytest.fixture(scope="module")
+def sessions() -> dict:
+    out = {}
+    for kind in KINDS:
+        s, truth = simulate_session(kind, seed=11)
+        m = build_model(s, board=False)
+        T = np.linalg.inv(truth.teach.T_world_odom @ m.T_teach_furniture)
+        C = truth.furniture.board_corners_world(0.0)
+        out[kind] = (s, m, C @ T[:3, :3].T + T[:3, 3])
+    return out
+
+
+def _run(s, m, C, **kw):  # noqa: ANN001, ANN202
+    return select_board(
+        C,
+        m.articulation,
+        kw.pop("q", m.articulation.q_range[1]),
+        s.after,
+        s.camera.K,
+        s.capture_pose("after"),
+        m.T_teach_furniture,
+        grasp=m.grasp.T_furniture_hand[:3, 3],
+        **kw,
+    )
+
+
+def _distractors(true: np.ndarray) -> np.ndarray:
+    """The true board and boards it must beat: enlarged, shifted sideways / up, a carcass."""
+    c = true.mean(axis=0)
+    h = (true[1] - true[0]) / np.linalg.norm(true[1] - true[0])
+    v = (true[0] - true[3]) / np.linalg.norm(true[0] - true[3])
+    sa = np.array([-1, 1, 1, -1])[:, None]
+    sb = np.array([1, 1, -1, -1])[:, None]
+    grown = c + (true - c) + 0.05 * (sa * h + sb * v)
+    carcass = c + 1.6 * (true - c)
+    side = true + 0.06 * h
+    up = true + 0.04 * v
+    return np.stack([true, grown, carcass, side, up])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_true_board_ranked_first_and_kept(sessions: dict, kind: str) -> None:
+    s, m, true = sessions[kind]
+    sel = _run(
+        s, m, _distractors(true), before=s.before, T_ref_camera_before=s.capture_pose("before")
+    )
+    assert sel.order[0] == 0, f"scores {np.round(sel.score, 3)}"
+    assert sel.kept[0]
+    assert sel.match[0] >= KEEP_MATCH
+    assert sel.match[0] > sel.match[2] + 0.1  # the (static) carcass does not move like the board
+    assert sel.grasp[0] == pytest.approx(1.0)
+    assert sel.facing[0] > 0.95
+    assert np.all(np.isfinite(sel.predicted[0]))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_motion_matters(sessions: dict, kind: str) -> None:
+    """Predicting no motion (q = 0) puts the contour where the board no longer is."""
+    s, m, true = sessions[kind]
+    moved = _run(s, m, true[None])
+    still = _run(s, m, true[None], q=0.0)
+    assert moved.match[0] > still.match[0] + 0.15
+
+
+def test_predicted_contour_near_truth_in_after_image(sessions: dict) -> None:
+    from imfurn.camera import project
+
+    s, m, true = sessions["drawer"]
+    sel = _run(s, m, true[None])
+    # the simulator's true board at the taught opening, seen by the true after camera
+    s2, truth = simulate_session("drawer", seed=11)
+    C = truth.furniture.board_corners_world(truth.opening)
+    Ti = np.linalg.inv(truth.T_world_camera["after"])
+    uv = project(C @ Ti[:3, :3].T + Ti[:3, 3], s2.camera.K)
+    assert np.abs(sel.predicted[0] - uv).max() < 8.0  # px, after the drift search
+
+
+def test_grasp_support() -> None:
+    C = np.array([[0, -0.3, 0.1], [0, 0.3, 0.1], [0, 0.3, -0.1], [0, -0.3, -0.1]], float)
+    assert grasp_support(C, np.array([0.03, 0.0, 0.0])) == pytest.approx(1.0)
+    assert grasp_support(C, np.array([0.03, 0.31, 0.0])) == pytest.approx(1.0)  # margin
+    assert grasp_support(C, np.array([0.03, 0.5, 0.0])) < 0.01
+    assert grasp_support(C, np.array([0.3, 0.0, 0.0])) < 0.01  # far in front
+    assert grasp_support(C, np.array([-0.1, 0.0, 0.0])) < 0.01  # behind the board
+    assert grasp_support(np.zeros((4, 3)), np.zeros(3)) == 0.0
+
+
+def test_empty_and_bad_input(sessions: dict) -> None:
+    s, m, true = sessions["drawer"]
+    sel = _run(s, m, np.zeros((0, 4, 3)))
+    assert len(sel.order) == 0 and len(sel.kept) == 0
+    with pytest.raises(InputError):
+        _run(s, m, np.zeros((2, 3, 3)))
+    with pytest.raises(InputError):
+        _run(s, m, true[None], prior=np.zeros(3))
+    with pytest.raises(InputError):
+        edge_field(np.zeros((4, 4), np.uint8))
+
+
+def test_candidate_behind_camera_is_not_kept(sessions: dict) -> None:
+    s, m, true = sessions["sliding_door"]
+    behind = true + np.array([3.0, 0.0, 0.0])  # 3 m towards (and past) the robot
+    sel = _run(s, m, np.stack([true, behind]))
+    assert sel.kept[0] and not sel.kept[1]
