@@ -5,6 +5,7 @@ Public API::
 
     imfurn.kinds()              # kind name -> KindInfo, from the installed plugins
     imfurn.fit_track(positions, up=..., approach=...)   # -> Articulation
+    imfurn.Planner(robot, world_map).plan(model, furniture_pose, q0)   # -> Plan
     imfurn.errors               # ImfurnError and its subclasses
 """
 
@@ -23,10 +24,26 @@ def kinds() -> dict[str, KindInfo]:
     return default_registry().kinds()
 
 
+#: names imported on first use: planning pulls in pinocchio, coal and the maps
+_LAZY = {"Plan": "imfurn.planning", "Planner": "imfurn.planning",
+         "PlannerConfig": "imfurn.planning"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'imfurn' has no attribute {name!r}")
+
+
 __all__ = [
     "Articulation",
     "IMModel",
     "KindInfo",
+    "Plan",
+    "Planner",
+    "PlannerConfig",
     "analyse_track",
     "errors",
     "fit_track",

@@ -1,0 +1,120 @@
+"""Planning command: ``imfurn plan MODEL --furniture-pose X,Y,YAW --out PLAN.json``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, floats
+from imfurn.errors import FormatError
+
+
+def _pose3(text: str) -> tuple[float, float, float]:
+    x, y, yaw = floats(text, 3, "X,Y,YAW")
+    return x, y, yaw
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``plan``."""
+    p = sub.add_parser(
+        "plan",
+        help="plan the whole-body motion that opens a furniture from its IM-model",
+        description="Places the IM-model's furniture frame (origin at the grasp, x out of the "
+        "board) at X,Y (m) turned by YAW (rad) in the world, plans approach, opening (eq. 1 "
+        "of the paper) and store, and writes the plan as JSON and a top-view picture. "
+        "Exit code 1 when no plan is found (the reason is printed).",
+    )
+    p.add_argument("model", help="IM-model JSON (`imfurn model` writes one)")
+    p.add_argument(
+        "--furniture-pose",
+        type=_pose3,
+        required=True,
+        metavar="X,Y,YAW",
+        help="furniture frame in the world: metres, metres, radians",
+    )
+    p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
+    p.add_argument("--map", default=None, help="2D map JSON (imfurn-map2d; default: empty)")
+    p.add_argument(
+        "--start",
+        type=_pose3,
+        default=None,
+        metavar="X,Y,PHI",
+        help="robot start pose (default: 1.5 m in front of the furniture, facing it)",
+    )
+    p.add_argument(
+        "--opening",
+        type=float,
+        default=None,
+        help="target opening in m or rad (default: the taught range)",
+    )
+    p.add_argument(
+        "--c-mode",
+        choices=("fast", "exact"),
+        default="fast",
+        help="error-recovery manipulability: linearised (fast) or IK (exact)",
+    )
+    p.add_argument("--steps", type=int, default=50, help="opening steps (default 50)")
+    p.add_argument("--out", required=True, help="plan JSON file to write")
+    p.add_argument(
+        "--figure",
+        default=None,
+        help="picture file (default: the plan file with .png; 'none' for no picture)",
+    )
+    p.set_defaults(handler=_plan)
+
+
+def _load_model(path: Path):  # type: ignore[no-untyped-def]
+    from pydantic import ValidationError
+
+    from imfurn.models import IMModel
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise FormatError(f"cannot read model: {exc.strerror}", source=str(path)) from exc
+    try:
+        return IMModel.model_validate_json(text)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"]) or None
+        raise FormatError(str(err["msg"]), source=str(path), field=loc) from exc
+
+
+def _plan(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from imfurn.maps import Map2D
+    from imfurn.planning import Planner, PlannerConfig, furniture_pose, plan_figure
+    from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
+
+    model = _load_model(Path(args.model))
+    spec = RobotSpec.load(args.robot) if args.robot else bundled_robot_spec()
+    robot = MobileManipulator(spec)
+    world_map = Map2D.load(args.map) if args.map else Map2D()
+    T_wf = furniture_pose(model, args.furniture_pose)
+    if args.start is not None:
+        q0 = robot.configuration(*args.start)
+    else:
+        n = T_wf[:2, 0] / max(float(np.linalg.norm(T_wf[:2, 0])), 1e-12)
+        p = T_wf[:2, 3] + 1.5 * n
+        q0 = robot.configuration(float(p[0]), float(p[1]), math.atan2(-n[1], -n[0]))
+    cfg = PlannerConfig(c_mode=args.c_mode, n_steps=args.steps)
+    plan = Planner(robot, world_map, cfg).plan(model, T_wf, q0, args.opening)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan.save(out)
+    fig_note = ""
+    if args.figure != "none":
+        fig = Path(args.figure) if args.figure else out.with_suffix(".png")
+        plan_figure(plan, model, fig, world_map=world_map, footprint_radius=robot.footprint_radius)
+        fig_note = f" and {fig}"
+    print(plan.summary())
+    t = plan.timings
+    print(json.dumps({k: round(v, 4) for k, v in t.items()}))
+    print(f"wrote {out}{fig_note}")
+    return EXIT_OK if plan.success else EXIT_NO_KIND
+
+
+__all__ = ["add_commands"]

@@ -1,0 +1,127 @@
+"""A picture of a plan: top view of the base path and the furniture at several openings, and
+the clearance, ``C`` and hand error along the handling stream (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from imfurn.maps import Map2D
+from imfurn.models import IMModel
+from imfurn.planning.plan import Plan
+from imfurn.plugins import KindRegistry, default_registry
+
+__all__ = ["plan_figure"]
+
+
+def plan_figure(
+    plan: Plan,
+    model: IMModel,
+    path: str | Path,
+    *,
+    world_map: Map2D | None = None,
+    footprint_radius: float | None = None,
+    registry: KindRegistry | None = None,
+    n_boards: int = 6,
+    dpi: int = 110,
+) -> Path:
+    """Draw ``plan`` for ``model`` to an image file ``path`` (PNG, or any format matplotlib
+    writes) and return the path.
+
+    Left: top view (world frame, metres) -- the map's obstacles, the board's footprint at
+    ``n_boards`` openings, the base path (approach, handling, store) with the footprint disc
+    drawn every few poses, the hand path and the place point.  Right: platform clearance,
+    error-recovery manipulability ``C`` and hand tracking error along the handling stream.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon
+
+    from imfurn.planning.planner import TaskGeometry
+
+    reg = registry or default_registry()
+    T_wf = np.asarray(plan.T_world_furniture, dtype=np.float64)
+    task = TaskGeometry(model, T_wf, reg)
+    rad = footprint_radius if footprint_radius is not None else 0.3
+
+    fig = plt.figure(figsize=(12, 6.5))
+    ax = fig.add_axes((0.05, 0.08, 0.5, 0.84))
+    ax.set_aspect("equal")
+    ax.set_title(
+        f"{plan.kind} with {plan.robot}: " + ("ok" if plan.success else f"FAILED ({plan.stage})")
+    )
+    if world_map is not None:
+        for poly, name in zip(world_map.polygons, world_map.names, strict=True):
+            ax.add_patch(Polygon(poly, closed=True, fc="0.75", ec="0.3", lw=0.8))
+            c = poly.mean(axis=0)
+            if name:
+                ax.text(c[0], c[1], name, fontsize=7, ha="center", va="center", color="0.2")
+    openings = np.linspace(0.0, plan.reached_opening or plan.target_opening, n_boards)
+    quads = task.board_quads(openings)
+    cmap = plt.get_cmap("viridis")
+    for i, q in enumerate(quads):
+        ax.add_patch(
+            Polygon(q, closed=True, fc=cmap(i / max(1, n_boards - 1)), ec="k", lw=0.5, alpha=0.8)
+        )
+    pts = []
+    for name, stream, color in (
+        ("approach", plan.approach, "tab:gray"),
+        ("handling", plan.poses, "tab:blue"),
+        ("store", plan.store, "tab:green"),
+    ):
+        if not stream:
+            continue
+        Q = np.asarray(stream, dtype=np.float64)
+        pts.append(Q[:, :2])
+        ax.plot(Q[:, 0], Q[:, 1], "-", color=color, lw=1.2, label=f"base ({name})")
+        every = max(1, len(Q) // 8)
+        for qk in Q[::every]:
+            ax.add_patch(Circle(qk[:2], rad, fill=False, ec=color, lw=0.5, alpha=0.6))
+            ax.arrow(
+                qk[0],
+                qk[1],
+                0.15 * np.cos(qk[2]),
+                0.15 * np.sin(qk[2]),
+                head_width=0.03,
+                color=color,
+                lw=0.6,
+            )
+    if plan.openings:
+        H = task.hand_targets(plan.openings)[:, :3, 3]
+        ax.plot(H[:, 0], H[:, 1], "r-", lw=1.5, label="hand (grasp path)")
+        pts.append(H[:, :2])
+    if plan.place_point is not None:
+        ax.plot(*plan.place_point[:2], "g*", ms=12, label="place point")
+    if pts:
+        allp = np.concatenate(pts + [quads.reshape(-1, 2)])
+        lo, hi = allp.min(axis=0) - 0.6, allp.max(axis=0) + 0.6
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=7, loc="best")
+
+    steps = np.arange(len(plan.poses))
+    panels = (
+        ("platform clearance (cm)", np.asarray(plan.clearance) * 100, "tab:blue"),
+        ("C, error-recovery manipulability (rad)", np.asarray(plan.manipulability), "tab:orange"),
+        ("hand error (mm)", np.asarray(plan.hand_error) * 1e3, "tab:red"),
+    )
+    for k, (label, vals, color) in enumerate(panels):
+        a = fig.add_axes((0.63, 0.70 - 0.3 * k, 0.34, 0.22))
+        if len(vals):
+            a.plot(steps[: len(vals)], vals, "-", color=color)
+        a.set_ylabel(label, fontsize=8)
+        a.tick_params(labelsize=7)
+        if k == 0 and plan.config.get("clearance_min") is not None:
+            a.axhline(100 * plan.config["clearance_min"], color="k", ls="--", lw=0.7)
+        if k == 2:
+            a.set_xlabel("opening step")
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
