@@ -1,0 +1,291 @@
+"""The whole story of the paper for one or more kinds: teach, model, plan, open, store.
+
+For each kind: simulate a teaching session (:func:`imfurn.sim.simulate_session`), build the
+IM-model from what the robot recorded (:func:`imfurn.modeling.build_model`, board included),
+place the robot somewhere else than where it was taught, plan the whole-body motion
+(:class:`imfurn.planning.Planner`), play the plan in the simulated world
+(:func:`imfurn.sim.execute.execute`), and write a report: ``index.html`` with the figures, and
+the JSON artefacts (bundle, model, plan, execution check, a model store, a URDF).
+
+Nothing here names a kind; a third-party kind runs through it as the built-in ones do.  The
+figures are those of the benchmarks: the same functions, no special cases.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imfurn.errors import ImfurnError, InputError
+from imfurn.geometry import axis_angle_to
+from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
+
+__all__ = ["DemoResult", "run_demo", "start_pose", "summary_table"]
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class DemoResult:
+    """The summary of one kind's run (SI units; errors against the simulator's truth)."""
+
+    kind: str
+    ok: bool = False
+    stage: str = "simulate"
+    reason: str | None = None
+    fitted_kind: str | None = None
+    fit_error: float | None = None  # prismatic: axis error (deg); revolute: hinge error (mm)
+    fit_error_unit: str = ""
+    board_error_mm: float | None = None  # max |width, height error|
+    candidates: tuple[int, int] | None = None  # before -> after selection
+    planning_s: float | None = None  # the whole plan: initial pose, approach, opening, store
+    opening_s: float | None = None  # of which the eq. (1) loop of the opening
+    opened: float | None = None  # reached / taught opening
+    placed: bool = False  # a place pose inside the opening was planned
+    store_touches: int = 0  # store-stream poses that touch the furniture (reported apart)
+    files: dict[str, str] = field(default_factory=dict)
+
+
+def start_pose(
+    robot: MobileManipulator, q_taught: np.ndarray, world_map: Any, rng: np.random.Generator
+) -> np.ndarray:
+    """A start state away from where the robot was taught: 0.3–0.6 m back and to a side,
+    turned by 20–50°, with its footprint clear of the map (the first of a few draws)."""
+    q = np.asarray(q_taught, dtype=np.float64).copy()
+    x, y, phi = q[:3]
+    for _ in range(20):
+        back, side = rng.uniform(0.3, 0.6), rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 0.6)
+        turn = rng.choice([-1.0, 1.0]) * math.radians(rng.uniform(20.0, 50.0))
+        c, s = math.cos(phi), math.sin(phi)
+        cand = q.copy()
+        cand[:3] = (x - back * c - side * s, y - back * s + side * c, phi + turn)
+        free = world_map is None or world_map.empty or float(
+            world_map.signed_distance(cand[None, :2])[0]
+        ) > robot.spec.footprint_radius + 0.1
+        if free:
+            return cand
+    return q
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _fit_error(model: Any, truth: Any) -> tuple[float, str]:
+    """The model's joint against the truth, in the world through the start odometry."""
+    T_wf = truth.teach.T_world_odom @ model.T_teach_furniture
+    art = model.articulation.transformed(T_wf, "world")
+    true = truth.articulation_world
+    if art.joint_type == "prismatic" or true.joint_type == "prismatic":
+        return float(np.degrees(axis_angle_to(art.axis, true.axis))), "°"
+    g = T_wf[:3, 3]
+
+    def foot(o: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return o + ((g - o) @ a) * a
+
+    return float(np.linalg.norm(foot(art.origin, art.axis) - foot(true.origin, true.axis))
+                 * 1000), "mm"
+
+
+def _one(
+    res: DemoResult, robot: MobileManipulator, seed: int, out: Path, progress: Progress,
+    store: Any,
+) -> DemoResult:
+    import cv2
+
+    from imfurn.export import to_urdf
+    from imfurn.modeling import build_model
+    from imfurn.planning import Planner, plan_figure
+    from imfurn.session_figure import teaching_figure
+    from imfurn.sim import simulate_session
+    from imfurn.sim.execute import execute, scene_from_session
+
+    kind = res.kind
+    d = out / kind
+    d.mkdir(parents=True, exist_ok=True)
+    progress(f"{kind}: simulating a teaching session (seed {seed})")
+    session, truth = simulate_session(kind, seed=seed, robot=robot)
+    session.save(d / "session", overwrite=True)
+    res.files["teaching"] = str(teaching_figure(session, truth.teach.phases, d / "teaching.png"))
+    res.stage = "model"
+    progress(f"{kind}: building the IM-model (segmentation, fit, front board)")
+    model = build_model(session, source=str(d / "session"))
+    _atomic_text(d / "model.json", model.model_dump_json(indent=1) + "\n")
+    res.files["model"] = str(d / "model.json")
+    res.fitted_kind = model.kind
+    res.fit_error, res.fit_error_unit = _fit_error(model, truth)
+    b = model.board
+    res.candidates = (b.n_candidates, b.n_kept)
+    if b.width is not None and b.height is not None:
+        res.board_error_mm = 1000 * max(abs(b.width - truth.board.width),
+                                        abs(b.height - truth.board.height))
+    try:
+        from imfurn.cli.board import render_board_figure
+
+        fig = render_board_figure(model, (session.before, session.after))
+        cv2.imwrite(str(d / "board.png"), fig)
+        res.files["board"] = str(d / "board.png")
+    except ImfurnError as exc:
+        progress(f"{kind}: no board figure ({exc})")
+    version = store.put(f"demo/{kind}", model, note=f"demo seed {seed}")
+    res.files["store"] = f"{store.path} (demo/{kind} v{version})"
+    try:
+        _atomic_text(d / "furniture.urdf", to_urdf(model, name=f"{kind}_furniture"))
+        res.files["urdf"] = str(d / "furniture.urdf")
+    except ImfurnError as exc:
+        progress(f"{kind}: no URDF ({exc})")
+    if model.kind != kind:
+        res.reason = f"the teaching was modelled as a {model.kind}"
+        return res
+
+    res.stage = "plan"
+    rng = np.random.default_rng([seed, 7])
+    scene0 = scene_from_session(truth, model, robot)
+    q0 = start_pose(robot, scene0.q0, scene0.world_map, rng)
+    scene = scene_from_session(truth, model, robot, q0=q0)
+    progress(f"{kind}: planning the whole-body motion from a new start pose")
+    t = time.perf_counter()
+    plan = Planner(robot, scene.world_map).plan(model, scene.T_world_furniture, scene.q0)
+    res.planning_s = time.perf_counter() - t
+    res.opening_s = plan.timings.get("opening")
+    plan.save(d / "plan.json")
+    res.files["plan"] = str(d / "plan.json")
+    res.files["plan_figure"] = str(plan_figure(plan, model, d / "plan.png",
+                                               world_map=scene.world_map))
+    if not plan.success and not plan.poses:
+        res.reason = f"planning failed at {plan.stage}: {plan.reason}"
+        return res
+    res.stage = "execute"
+    progress(f"{kind}: executing the plan in the simulated world")
+    rep = execute(plan, scene.furniture, robot, scene.world_map)
+    _atomic_text(d / "execution.json", rep.model_dump_json(indent=1) + "\n")
+    res.files["execution"] = str(d / "execution.json")
+    res.opened = rep.reached_opening / rep.target_opening if rep.target_opening else None
+    res.placed = bool(plan.place_point is not None and plan.store)
+    res.store_touches = int(rep.store_collisions)
+    # success as in the benchmarks: the execution check of the approach and the opening
+    res.ok = bool(rep.success and plan.success)
+    if not res.ok:
+        why = rep.reasons or ([plan.reason] if plan.reason else [])
+        res.reason = "; ".join(why) or "the execution check failed"
+    res.stage = "done"
+    return res
+
+
+def _table(results: Sequence[DemoResult]) -> str:
+    head = ("| kind | fit error | board size error | candidates | planning | opened | "
+            "placed | success |")
+    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in results:
+        fe = "-" if r.fit_error is None else f"{r.fit_error:.2f} {r.fit_error_unit}"
+        be = "-" if r.board_error_mm is None else f"{r.board_error_mm:.1f} mm"
+        cand = "-" if r.candidates is None else f"{r.candidates[0]} → {r.candidates[1]}"
+        pt = "-" if r.planning_s is None else f"{r.planning_s * 1000:.0f} ms"
+        if r.opening_s is not None:
+            pt += f" (opening {r.opening_s * 1000:.0f} ms)"
+        op = "-" if r.opened is None else f"{100 * r.opened:.0f}%"
+        ok = "yes" if r.ok else f"no ({r.stage}: {r.reason})"
+        placed = "no" if not r.placed else (
+            "yes" if not r.store_touches else f"yes, {r.store_touches} poses touch"
+        )
+        rows.append(f"| {r.kind} | {fe} | {be} | {cand} | {pt} | {op} | {placed} | {ok} |")
+    return "\n".join(rows)
+
+
+def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> str:
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>imfurn demo</title>",
+        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #999;padding:4px 8px}"
+        "img{max-width:100%;border:1px solid #ccc}</style></head><body>",
+        f"<h1>imfurn demo</h1><p>robot <b>{html.escape(robot)}</b>, seed {seed}. Teach, model, "
+        "plan from a new start pose, open in the simulated world, place an object inside.</p>",
+        "<table><tr><th>kind</th><th>fit error</th><th>board size error</th>"
+        "<th>candidates</th><th>planning</th><th>opened</th><th>placed</th><th>success</th></tr>",
+    ]
+    for line in _table(results).splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        parts.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+    parts.append("</table>")
+    captions = {"teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
+                "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
+                "plan_figure": "Plan: base path, furniture at several openings, clearance and C"}
+    for r in results:
+        parts.append(f"<h2>{html.escape(r.kind)}</h2>")
+        if r.reason:
+            parts.append(f"<p><b>{html.escape(r.stage)}</b>: {html.escape(r.reason)}</p>")
+        for key, cap in captions.items():
+            if key in r.files:
+                rel = os.path.relpath(r.files[key], out)
+                parts.append(f"<figure><img src='{html.escape(rel)}'><figcaption>"
+                             f"{html.escape(cap)}</figcaption></figure>")
+        links = [(k, v) for k, v in r.files.items() if k not in captions and k != "store"]
+        parts.append("<p>" + " · ".join(
+            f"<a href='{html.escape(os.path.relpath(v, out))}'>{html.escape(k)}</a>"
+            for k, v in links) + "</p>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def run_demo(
+    kinds: Sequence[str] | None = None,
+    *,
+    robot: RobotSpec | str | Path | None = None,
+    seed: int = 0,
+    out: str | Path = "imfurn-demo",
+    progress: Progress | None = None,
+) -> list[DemoResult]:
+    """Run the demo for ``kinds`` (default: every installed kind) and write the report to
+    ``out``; returns one :class:`DemoResult` per kind (a kind that fails does not stop the
+    others)."""
+    from imfurn.plugins import default_registry
+    from imfurn.store import ModelStore
+
+    reg = default_registry()
+    known = reg.kinds()
+    todo = list(kinds) if kinds else sorted(known)
+    for k in todo:
+        reg.owner(k)  # UnknownKind, listing the known ones
+    spec = robot if isinstance(robot, RobotSpec) else (
+        RobotSpec.load(robot) if robot is not None else bundled_robot_spec()
+    )
+    model = MobileManipulator(spec)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a folder", source=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda _m: None)
+    store = ModelStore(out / "models.db")
+    results = []
+    for i, kind in enumerate(todo):
+        res = DemoResult(kind=kind)
+        try:
+            _one(res, model, seed + 1000 * i, out, say, store)
+        except ImfurnError as exc:  # reported in the table, at the stage it happened
+            res.ok, res.reason = False, str(exc)
+        results.append(res)
+    _atomic_text(out / "summary.json", json.dumps([asdict(r) for r in results], indent=1) + "\n")
+    _atomic_text(out / "summary.md", _table(results) + "\n")
+    _atomic_text(out / "index.html", _html(results, out, spec.name, seed))
+    return results
+
+
+def summary_table(results: Sequence[DemoResult]) -> str:
+    """The printed summary (Markdown)."""
+    return _table(results)
+
