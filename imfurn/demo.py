@@ -18,7 +18,6 @@ import json
 import math
 import os
 import time
-import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from imfurn._files import atomic_write_text
 from imfurn.errors import ImfurnError, InputError
 from imfurn.geometry import axis_angle_to
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
@@ -77,13 +77,7 @@ def start_pose(
     return q
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+_atomic_text = atomic_write_text
 
 
 def _fit_error(model: Any, truth: Any) -> tuple[float, str]:

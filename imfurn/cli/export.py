@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import os
-import uuid
-from pathlib import Path
 
+from imfurn._files import atomic_write_text
 from imfurn.cli._common import EXIT_OK, read_model
 
 
@@ -29,14 +27,7 @@ def _export(args: argparse.Namespace) -> int:
 
     model = read_model(args.model)
     text = to_urdf(model, name=args.name)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    out = atomic_write_text(args.out, text)
     j = joint_from_motion(model)
     print(f"wrote {out} ({model.kind}: {j.type} joint, {j.lower:.3f} .. {j.upper:.3f})")
     return EXIT_OK

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import uuid
 from pathlib import Path
 
+from imfurn._files import atomic_write_text
 from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK
 from imfurn.errors import InputError, NoKindFits
 
@@ -112,13 +111,7 @@ def _model(args: argparse.Namespace) -> int:
         return EXIT_NO_KIND
     out = Path(args.out) if args.out else bundle / "model.json"
     text = model.model_dump_json(indent=1)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
-        tmp.write_text(text + "\n", encoding="utf-8")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write_text(out, text + "\n")
     if args.json:
         print(text)
         return EXIT_OK

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import os
-import uuid
-from pathlib import Path
 
+from imfurn._files import atomic_write_text
 from imfurn.cli._common import EXIT_OK, read_model
 
 
@@ -78,12 +76,6 @@ def _get(args: argparse.Namespace) -> int:
     if args.out is None:
         print(text)
         return EXIT_OK
-    out = Path(args.out)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}")
-    try:
-        tmp.write_text(text + "\n", encoding="utf-8")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    out = atomic_write_text(args.out, text + "\n")
     print(f"wrote {out}")
     return EXIT_OK
