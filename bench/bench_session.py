@@ -10,7 +10,9 @@ same table.
 Columns
   taught        sessions the simulated teacher could teach (12 random furniture draws each)
   kind ok       the model's kind is the simulated one
-  dir err       prismatic: angle between the fitted and true axis (deg)
+  dir err       prismatic: angle between the fitted and true axis (deg), in the world through
+                the start odometry (includes the odometry's heading drift)
+  dir furn.     the same relative to the board, in the furniture frame
   hinge err     revolute: hinge-axis position error (mm) relative to the grasp point, in the
                 furniture frame (what the model stores and the planner uses)
   hinge world   the same in the world, through the odometry's start pose (includes the
@@ -152,8 +154,9 @@ def main() -> None:
     )
     print(f"robot {robot.name}, {args.n} sessions per kind, seed {args.seed}\n")
     head = (
-        "| kind | taught | kind ok | dir err ° (median / p95) | hinge err mm (median / p95) | "
-        "hinge world mm | radius err mm | range err | phases ±1 | opened | sim s | "
+        "| kind | taught | kind ok | dir err ° (median / p95) | dir furn. ° | "
+        "hinge err mm (median / p95) | hinge world mm | radius err mm | range err | phases ±1 | "
+        "opened | sim s | "
         "model ms |"
     )
     print(head)
@@ -170,7 +173,7 @@ def main() -> None:
         unit = "mm" if kind != "rotating_door" else "°"
         print(
             f"| {kind} | {100 * len(rows) / n_all:.0f}% | {100 * len(ok) / len(rows):.0f}% | "
-            f"{dir_s} | {hin_s} | "
+            f"{dir_s} | {fmt(median(ok, 'dir_f'), '.2f')} | {hin_s} | "
             f"{fmt(median(ok, 'hinge_w'))} | {fmt(median(ok, 'radius'))} | "
             f"{median(ok, 'range'):.1f} {unit} | "
             f"{100 * np.mean([r['phases'] for r in rows]):.0f}% | "

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs
 from scipy.spatial.transform import Rotation
 
 # ----------------------------------------------------------------------------- SE(3) helpers
@@ -129,7 +129,9 @@ def local_noise(points: np.ndarray) -> float:
     p = np.asarray(points, dtype=np.float64)
     if len(p) < 5:
         return 0.0
-    e = p - savgol_filter(p, 5, 2, axis=0, mode="interp")
+    # interior samples only: each against the quadratic through its five-sample window
+    c = savgol_coeffs(5, 2)
+    e = p[2:-2] - sum(c[k] * p[k : len(p) - 4 + k] for k in range(5))
     q25 = np.percentile(np.abs(e - np.median(e, axis=0)), 25, axis=0)
     return float(np.sqrt(np.mean((q25 / 0.3186) ** 2) / (1.0 - 17.0 / 35.0)))
 
@@ -218,10 +220,11 @@ def fit_line(
         norms = np.linalg.norm(dirs, axis=1)
         ok = norms > 1e-9
         a, dirs = a[ok], dirs[ok] / norms[ok, None]
-        # distances of all points to all hypotheses: (k, n)
-        rel = P[None, :, :] - a[:, None, :]
-        along = np.einsum("knj,kj->kn", rel, dirs)
-        dist = np.linalg.norm(rel - along[..., None] * dirs[:, None, :], axis=2)
+        # distances of all points to all hypotheses, (k, n), by matrix products:
+        # |p - a|^2 - ((p - a) . d)^2
+        sq = (P * P).sum(axis=1)[None, :] - 2.0 * (a @ P.T) + (a * a).sum(axis=1)[:, None]
+        along = dirs @ P.T - (a * dirs).sum(axis=1)[:, None]
+        dist = np.sqrt(np.maximum(sq - along * along, 0.0))
         # MSAC score: truncated squared residuals
         cost = np.minimum(dist, threshold) ** 2
         best = int(np.argmin(cost.sum(axis=1)))
