@@ -405,10 +405,15 @@ class IMModel(_Model):
 
 def json_schemas() -> dict[str, dict[str, Any]]:
     """JSON Schemas of the on-disk models, keyed by file stem (written to docs/schema/)."""
+    from imfurn.maps import MapFile  # the planning side's files, imported only here
+    from imfurn.planning.plan import Plan
+
     return {
         "articulation": Articulation.model_json_schema(),
         "teach_log": TeachLog.model_json_schema(),
         "im_model": IMModel.model_json_schema(),
+        "plan": Plan.model_json_schema(),
+        "map": MapFile.model_json_schema(),
     }
 
 
