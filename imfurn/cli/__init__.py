@@ -32,13 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"imfurn {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in _MODULES:
-        try:
-            module = importlib.import_module(f"imfurn.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"imfurn.cli.{name}":
-                raise
-            continue
-        module.add_commands(sub)
+        importlib.import_module(f"imfurn.cli.{name}").add_commands(sub)
     return parser
 
 
