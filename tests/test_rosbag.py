@@ -7,6 +7,7 @@ import pytest
 
 rosbags = pytest.importorskip("rosbags")
 
+from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
@@ -18,25 +19,28 @@ from imfurn.sim import simulate_session  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 T = TS.types
+TS1 = get_typestore(Stores.ROS1_NOETIC)
 START = 1_700_000_000.0  # a wall-clock epoch, as a real recorder would stamp
 
 
-def header(t: float, frame: str = ""):
-    sec = int(t)
-    return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9))),
-        frame_id=frame,
-    )
-
-
-def write_bag(session: TeachSession, path, *, drop: str | None = None) -> None:
+def write_bag(session: TeachSession, path, *, drop: str | None = None, ros1: bool = False) -> None:
     """The session as a robot's recorder would have written it (joint states and odometry at
-    the log's rate, the two images, camera info, the scan as an organised PointCloud2)."""
+    the log's rate, the two images, camera info, the scan as an organised PointCloud2), as a
+    ROS 2 bag folder or a ROS 1 ``.bag`` file."""
+    ts = TS1 if ros1 else TS
+    T = ts.types  # noqa: N806 - the message classes, by ROS name
+
+    def header(t: float, frame: str = ""):
+        sec = int(t)
+        stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9)))
+        extra = {"seq": 0} if ros1 else {}
+        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **extra)
+
     robot = session.manipulator()
     laser = robot.spec.laser_frame
-    with Writer(path, version=9) as w:
+    with (Writer1(path) if ros1 else Writer(path, version=9)) as w:
         c = {
-            name: w.add_connection(topic, mtype, typestore=TS)
+            name: w.add_connection(topic, mtype, typestore=ts)
             for name, topic, mtype in [
                 ("js", "/joint_states", "sensor_msgs/msg/JointState"),
                 ("odom", "/odom", "nav_msgs/msg/Odometry"),
@@ -49,7 +53,8 @@ def write_bag(session: TeachSession, path, *, drop: str | None = None) -> None:
 
         def put(name, t, msg):
             if name in c:
-                w.write(c[name], int(t * 1e9), TS.serialize_cdr(msg, msg.__msgtype__))
+                ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
+                w.write(c[name], int(t * 1e9), ser(msg, msg.__msgtype__))
 
         P, Q, Tw = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T[
             "geometry_msgs/msg/Twist"]
@@ -79,10 +84,13 @@ def write_bag(session: TeachSession, path, *, drop: str | None = None) -> None:
                     encoding="bgr8", is_bigendian=0, step=img.shape[1] * 3,
                     data=img.reshape(-1).copy()))
                 k = session.camera
+                mats = dict(d=np.zeros(5), k=k.K.reshape(-1), r=np.eye(3).reshape(-1),
+                            p=np.zeros(12))
+                if ros1:  # ROS 1 spells them D, K, R, P
+                    mats = {key.upper(): v for key, v in mats.items()}
                 put("info", t, T["sensor_msgs/msg/CameraInfo"](
                     header=header(t, "camera"), height=k.height, width=k.width,
-                    distortion_model="plumb_bob", d=np.zeros(5), k=k.K.reshape(-1),
-                    r=np.eye(3).reshape(-1), p=np.zeros(12), binning_x=0, binning_y=0,
+                    distortion_model="plumb_bob", **mats, binning_x=0, binning_y=0,
                     roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0,
                                                                width=0, do_rectify=False)))
             if i == session.scan.sample:
@@ -103,10 +111,12 @@ def recorded():
     return session, truth
 
 
-def test_a_bag_becomes_the_same_session(recorded, tmp_path) -> None:
+@pytest.mark.parametrize("ros1", [False, True], ids=["ros2", "ros1"])
+def test_a_bag_becomes_the_same_session(recorded, tmp_path, ros1) -> None:
     session, truth = recorded
-    write_bag(session, tmp_path / "bag")
-    got = session_from_bag(tmp_path / "bag", topics=BagTopics(gripper_joint="gripper_finger"))
+    bag = tmp_path / ("teach.bag" if ros1 else "bag")
+    write_bag(session, bag, ros1=ros1)
+    got = session_from_bag(bag, topics=BagTopics(gripper_joint="gripper_finger"))
     assert abs(got.n_samples - session.n_samples) <= 1
     assert np.array_equal(got.before, session.before) and np.array_equal(got.after, session.after)
     assert got.camera == session.camera

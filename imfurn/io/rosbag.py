@@ -210,7 +210,8 @@ def session_from_bag(
     before, after = _image(images[0][1], src), _image(images[-1][1], src)
     if intrinsics is None:
         info = series["camera_info"][0][1]
-        K = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
+        K = np.asarray(info.k if hasattr(info, "k") else info.K, dtype=np.float64)  # ROS 2 / 1
+        K = K.reshape(3, 3)
         intrinsics = CameraIntrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
                                       width=int(info.width), height=int(info.height))
     if not series["points"]:
