@@ -43,7 +43,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from imfurn._files import atomic_write_text
+from imfurn._files import atomic_write_text, read_json
 from imfurn.errors import FormatError, InputError
 
 __all__ = ["Map2D", "MapObstacle", "OccupancyGrid", "MAP_FORMAT", "MAP_VERSION"]
@@ -265,14 +265,7 @@ class Map2D:
     @classmethod
     def load(cls, path: str | Path) -> Map2D:
         """Read a map from a JSON file; :class:`~imfurn.errors.FormatError` on bad content."""
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise FormatError(f"cannot read map: {exc.strerror}", source=str(path)) from exc
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise FormatError(f"not valid JSON: {exc}", source=str(path)) from exc
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_json(path, "map"), source=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of this map."""
@@ -287,7 +280,7 @@ class Map2D:
 
     def save(self, path: str | Path) -> None:
         """Write the map as JSON (to a temporary file renamed into place)."""
-        _atomic_write(Path(path), json.dumps(self.to_dict(), indent=1))
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=1))
 
     def with_polygons(
         self,
@@ -568,4 +561,3 @@ def _grid_sdf(occ: npt.NDArray[np.bool_], res: float) -> tuple[FloatArray, Float
     return field, gx, gy
 
 
-_atomic_write = atomic_write_text

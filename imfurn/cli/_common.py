@@ -6,9 +6,8 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from pydantic import ValidationError
 
-from imfurn.errors import FormatError
+from imfurn._files import read_model_file
 from imfurn.models import IMModel
 
 EXIT_OK = 0
@@ -33,15 +32,6 @@ def vector(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
-def read_model(path: str) -> IMModel:
+def read_model(path: str | Path) -> IMModel:
     """An IM-model JSON file, or a FormatError naming the file and the bad field."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FormatError(f"cannot read: {exc.strerror}", source=path) from exc
-    try:
-        return IMModel.model_validate_json(text)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(p) for p in err["loc"]) or None
-        raise FormatError(f"not an IM-model: {err['msg']}", source=path, field=field) from exc
+    return read_model_file(IMModel, path, "IM-model")

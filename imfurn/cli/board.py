@@ -18,8 +18,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from imfurn.cli._common import EXIT_OK
-from imfurn.errors import FormatError, InputError
+from imfurn.cli._common import EXIT_OK, read_model
+from imfurn.errors import InputError
 
 __all__ = ["add_commands", "render_board_figure"]
 
@@ -47,7 +47,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def _load(args: argparse.Namespace):  # noqa: ANN202 - (model, session | None)
     from imfurn.io.session import MANIFEST, TeachSession
-    from imfurn.models import IMModel
 
     path = Path(args.model)
     session = TeachSession.load(args.session) if args.session else None
@@ -62,11 +61,7 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - (model, session | None)
         return model, session
     if not path.is_file():
         raise InputError("no such model file or session folder", source=str(path))
-    try:
-        model = IMModel.model_validate_json(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise FormatError(f"not an IM-model: {str(exc).splitlines()[0]}", source=str(path)) from exc
-    return model, session
+    return read_model(path), session
 
 
 def _show(args: argparse.Namespace) -> int:

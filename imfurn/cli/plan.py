@@ -7,8 +7,7 @@ import json
 import math
 from pathlib import Path
 
-from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, floats
-from imfurn.errors import FormatError
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, floats, read_model
 
 
 def _pose3(text: str) -> tuple[float, float, float]:
@@ -65,23 +64,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_plan)
 
 
-def _load_model(path: Path):  # type: ignore[no-untyped-def]
-    from pydantic import ValidationError
-
-    from imfurn.models import IMModel
-
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FormatError(f"cannot read model: {exc.strerror}", source=str(path)) from exc
-    try:
-        return IMModel.model_validate_json(text)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"]) or None
-        raise FormatError(str(err["msg"]), source=str(path), field=loc) from exc
-
-
 def _plan(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -89,7 +71,7 @@ def _plan(args: argparse.Namespace) -> int:
     from imfurn.planning import Planner, PlannerConfig, furniture_pose, plan_figure
     from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
-    model = _load_model(Path(args.model))
+    model = read_model(args.model)
     spec = RobotSpec.load(args.robot) if args.robot else bundled_robot_spec()
     robot = MobileManipulator(spec)
     world_map = Map2D.load(args.map) if args.map else Map2D()

@@ -11,15 +11,13 @@ clearance, the error-recovery manipulability ``C`` and the joint-limit margin.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from imfurn.errors import FormatError
-from imfurn.maps import _atomic_write
+from imfurn._files import atomic_write_text, read_model_file
 
 __all__ = ["Plan", "PLAN_SCHEMA_VERSION", "Stage"]
 
@@ -117,22 +115,10 @@ class Plan(BaseModel):
 
     def save(self, path: str | Path) -> None:
         """Write the plan as JSON (temporary file renamed into place)."""
-        _atomic_write(Path(path), self.model_dump_json(indent=1))
+        atomic_write_text(Path(path), self.model_dump_json(indent=1))
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
         """Read a plan written by :meth:`save`; :class:`~imfurn.errors.FormatError` on bad
         content (the message names the file and the field)."""
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise FormatError(f"cannot read plan: {exc.strerror}", source=str(path)) from exc
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise FormatError(f"not valid JSON: {exc}", source=str(path)) from exc
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"]) or None
-            raise FormatError(str(err["msg"]), source=str(path), field=loc) from exc
+        return read_model_file(cls, path, "plan")
