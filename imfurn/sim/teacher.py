@@ -395,6 +395,27 @@ def _arm_ik(
     return best_th, best_err
 
 
+def _reach(
+    robot: MobileManipulator,
+    rec: _Recorder,
+    seeds: list[np.ndarray],
+    T: np.ndarray,
+    clearance: _Clearance,
+    iters: int,
+    theta_ref: np.ndarray,
+    base_weight: float,
+) -> np.ndarray:
+    """The arm posture that puts the hand at ``T``: the arm alone from ``seeds`` when it can,
+    else the whole body (the base moves through ``rec``, as a person leading the robot would
+    push it along).  The first seed is the current posture."""
+    th, err = _arm_ik(robot, rec.base, seeds, T)
+    if err <= _IK_OK:
+        return th
+    rec.theta = seeds[0]
+    _whole_body(robot, rec, T, clearance, iters, theta_ref, base_weight, 0.3)
+    return rec.theta
+
+
 def _whole_body(
     robot: MobileManipulator,
     rec: _Recorder,
@@ -854,12 +875,8 @@ def simulate_teaching(
         T = plan.T_grasp @ _trans(0.0, 0.0, -PRE_GRASP * (1.0 - f))
         if k == len(fr) - 1:
             T = T @ comp[ci]
-        th, err = _arm_ik(robot, rec.base, [theta, plan.theta_grasp], T)
-        if err > _IK_OK:
-            rec.theta = theta
-            _whole_body(robot, rec, T, clearance, 40, plan.theta_grasp, 0.3, 0.3)
-            th = rec.theta
-        theta = th
+        theta = _reach(robot, rec, [theta, plan.theta_grasp], T, clearance, 40, plan.theta_grasp,
+                       0.3)
         rec.record(theta, g_open, 1, 0.0, handle_T(0.0))
     for j in range(n_contact):
         ci += 1
@@ -938,12 +955,7 @@ def simulate_teaching(
         ci += 1
         a = (j + 1) / (n_gopen + 1)
         T = T_rel @ comp[ci % len(comp)]
-        th, err = _arm_ik(robot, rec.base, [theta], T)
-        if err > _IK_OK:
-            rec.theta = theta
-            _whole_body(robot, rec, T, clearance, 40, theta_ref, 0.3, 0.3)
-            th = rec.theta
-        theta = th
+        theta = _reach(robot, rec, [theta], T, clearance, 40, theta_ref, 0.3)
         g = g_closed + a * (g_open - g_closed) + rng.normal(0.0, 0.003)
         rec.record(theta, float(np.clip(g, g_closed + 0.002, g_open - 0.002)), 3, q_open, T_rel)
     n_out = int(rng.integers(2, 4))
@@ -951,12 +963,7 @@ def simulate_teaching(
     fr = fr / fr[-1]
     for f in fr:
         T = T_rel @ _trans(0.0, 0.0, -PRE_GRASP * f)
-        th, err = _arm_ik(robot, rec.base, [theta], T)
-        if err > _IK_OK:
-            rec.theta = theta
-            _whole_body(robot, rec, T, clearance, 60, theta_ref, 0.5, 0.3)
-            th = rec.theta
-        theta = th
+        theta = _reach(robot, rec, [theta], T, clearance, 60, theta_ref, 0.5)
         rec.record(theta, g_open, 3, q_open, T_rel)
 
     # ---- 4: return ----------------------------------------------------------------------------
