@@ -19,7 +19,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -149,9 +149,8 @@ def _one(
 
     res.stage = "plan"
     rng = np.random.default_rng([seed, 7])
-    scene0 = scene_from_session(truth, model, robot)
-    q0 = start_pose(robot, scene0.q0, scene0.world_map, rng)
-    scene = scene_from_session(truth, model, robot, q0=q0)
+    taught = scene_from_session(truth, model, robot)  # starts where the teaching started
+    scene = replace(taught, q0=start_pose(robot, taught.q0, taught.world_map, rng))
     progress(f"{kind}: planning the whole-body motion from a new start pose")
     t = time.perf_counter()
     plan = Planner(robot, scene.world_map).plan(model, scene.T_world_furniture, scene.q0)

@@ -52,13 +52,9 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - (model, session | None)
     session = TeachSession.load(args.session) if args.session else None
     if path.is_dir() and (path / MANIFEST).exists():
         from imfurn.modeling import build_model
-        from imfurn.perception import front_board
 
         session = session or TeachSession.load(path)
-        model = build_model(session, source=str(path))
-        if not model.board.candidates:
-            model.board = front_board(session, model)
-        return model, session
+        return build_model(session, source=str(path)), session  # the board included
     if not path.is_file():
         raise InputError("no such model file or session folder", source=str(path))
     return read_model(path), session
