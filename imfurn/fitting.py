@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from imfurn.errors import NoKindFits
 from imfurn.models import Articulation
@@ -32,6 +33,10 @@ MIN_INLIER_FRACTION = 0.6
 MAX_RMS = 0.015
 #: Net progress of q over its path length: a person opening furniture moves one way.
 MIN_PROGRESS = 0.5
+#: Smallest noise scale (rad) of the hand's turning in the likelihood of its orientations.
+MIN_TURN_SIGMA = np.radians(2.0)
+#: Fraction of orientation samples treated as the hand turning on the handle (slip, re-grip).
+TURN_OUTLIER_RATE = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,6 +144,40 @@ def log_likelihood(residuals: np.ndarray, sigma: float, extent: float) -> float:
     return float(np.sum(np.log(gauss + uniform)))
 
 
+def turn_residuals(R: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Angles (rad) by which the hand's rotations ``R`` (N, 3, 3) depart from a fixed grip
+    carried by the board's rotations ``D`` (N, 3, 3), both in the track's frame.
+
+    A hand holding the handle turns with the board: ``R_i = D_i X`` for one grip ``X``, taken
+    as the rotation mean of ``D_i^T R_i`` (again over the samples within three median
+    residuals, so that a slip does not bias it).
+    """
+    G = Rotation.from_matrix(np.einsum("nji,njk->nik", D, R))
+    X = G.mean()
+    angles = (X.inv() * G).magnitude()
+    keep = angles <= 3.0 * max(float(np.median(angles)), 1e-6)
+    if 3 <= keep.sum() < len(angles):
+        angles = (G[keep].mean().inv() * G).magnitude()
+    return angles
+
+
+def turn_log_likelihood(angles: np.ndarray, sigma: float) -> float:
+    """Log-likelihood of turn residuals of magnitude ``angles``: the rotation vector of the
+    error as an isotropic 3D Gaussian of scale ``sigma``, mixed with slips spread evenly over
+    the ball of rotations (radius π)."""
+    a2 = np.asarray(angles) ** 2
+    gauss = np.exp(-0.5 * a2 / sigma**2) / (2 * np.pi * sigma**2) ** 1.5
+    uniform = 1.0 / (4.0 / 3.0 * np.pi**4)
+    return float(np.sum(np.log((1 - TURN_OUTLIER_RATE) * gauss + TURN_OUTLIER_RATE * uniform)))
+
+
+def turn_sigma(residual_sets: list[np.ndarray]) -> float:
+    """One angular noise scale for every kind: the robust scale of the best kind's turn
+    residuals (the median of a Maxwell variable is 1.538 σ), floored by MIN_TURN_SIGMA."""
+    medians = [float(np.median(a)) for a in residual_sets if len(a)]
+    return max(min(medians) / 1.538 if medians else 0.0, MIN_TURN_SIGMA)
+
+
 def progress(q: np.ndarray) -> float:
     """Net change of ``q`` over its path length (1 = strictly monotone, 0 = back and forth)."""
     if len(q) < 2:
@@ -155,18 +194,21 @@ def score_fit(
     prior_weight: float = 1.0,
     frame: str = "track",
     independent: float = 1.0,
+    turn_ll: float = 0.0,
 ) -> ScoredFit:
     """Turn a plugin's :class:`KindFit` into a scored :class:`Articulation` (core statistics).
 
     ``independent`` is the fraction of samples counted as independent evidence
     (:func:`effective_fraction`); it scales the log-likelihood and the BIC's sample count.
+    ``turn_ll`` is the log-likelihood of the hand's orientations under the kind's board motion
+    (:func:`turn_log_likelihood`, already scaled), 0 when they are not known.
     """
     r = np.asarray(fit.residuals, dtype=np.float64)
     q = np.asarray(fit.q, dtype=np.float64)
     n = track.n
     inl = r < track.threshold
     extent = float(np.linalg.norm(np.ptp(track.positions, axis=0))) / 2
-    ll = log_likelihood(r, sigma, extent) * independent
+    ll = log_likelihood(r, sigma, extent) * independent + turn_ll
     bic = fit.n_params * np.log(max(n * independent, 2.0)) - 2 * ll
     qi = q[inl] if inl.sum() >= 2 else q
     rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float(np.sqrt(np.mean(r**2)))
@@ -205,9 +247,20 @@ def score_fit(
     return ScoredFit(kind, art, score, reason, inl)
 
 
+#: Joint coordinates are judged for progress on at most about this many block medians.
+PROGRESS_BLOCKS = 25
+
+
 def _smooth(q: np.ndarray, width: int = 3) -> np.ndarray:
+    """q with its noise tamed for :func:`progress`: a running mean of ``width``, or for long,
+    densely sampled tracks block medians (the noise of hundreds of tiny steps would otherwise
+    outweigh the travel)."""
     if len(q) <= width:
         return q
+    block = len(q) // PROGRESS_BLOCKS
+    if block > width:
+        m = len(q) // block
+        return np.median(q[: m * block].reshape(m, block), axis=1)
     kernel = np.ones(width) / width
     return np.convolve(q, kernel, mode="valid")
 

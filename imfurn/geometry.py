@@ -16,10 +16,10 @@ core can score every kind the same way.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.signal import savgol_coeffs
 from scipy.spatial.transform import Rotation
 
@@ -192,6 +192,18 @@ def _pairs(n: int, k: int, rng: np.random.Generator, m: int = 2) -> np.ndarray:
     return idx
 
 
+def _ordered_tuples(n: int, k: int, rng: np.random.Generator, m: int) -> np.ndarray:
+    """``k`` tuples of ``m`` increasing indices spread over a random stretch of a sequence
+    (gaps of 1 to n/(2m) samples): for time-ordered samples, where the model holds on one
+    contiguous stretch (a hand on a handle), such tuples are far likelier all to be inliers than
+    uniform draws."""
+    gap = max(1, n // (2 * m))
+    steps = rng.integers(1, gap + 1, size=(k, m - 1))
+    offsets = np.concatenate([np.zeros((k, 1), dtype=np.int64), np.cumsum(steps, axis=1)], axis=1)
+    first = rng.integers(0, np.maximum(n - offsets[:, -1], 1))
+    return np.minimum(first[:, None] + offsets, n - 1)
+
+
 def _line_distances(points: np.ndarray, point: np.ndarray, direction: np.ndarray) -> np.ndarray:
     d = points - point
     return np.linalg.norm(d - np.outer(d @ direction, direction), axis=1)
@@ -204,17 +216,21 @@ def fit_line(
     up: np.ndarray | None = None,
     iterations: int = 64,
     seed: int | np.random.Generator | None = 0,
+    max_elevation_deg: float = 90.0,
 ) -> LineFit:
     """Fit a 3D line robustly: 2-point sample consensus, then least squares on the inliers.
 
     With ``up`` given the refined line is constrained perpendicular to ``up`` (horizontal),
-    its height the inliers' mean height; the consensus step is unconstrained.
+    its height the inliers' mean height; the consensus step only considers lines within
+    ``max_elevation_deg`` of the horizontal (the refinement would tilt a steeper one off its
+    inliers).
     """
     P = np.asarray(points, dtype=np.float64)
     n = len(P)
     rng = _rng(seed)
     if n > 2:
-        idx = _pairs(n, min(iterations, n * (n - 1) // 2), rng)
+        k = min(iterations, n * (n - 1) // 2)
+        idx = np.concatenate([_pairs(n, k // 2, rng), _ordered_tuples(n, k - k // 2, rng, m=2)])
         a, b = P[idx[:, 0]], P[idx[:, 1]]
         dirs = b - a
         norms = np.linalg.norm(dirs, axis=1)
@@ -226,8 +242,12 @@ def fit_line(
         along = dirs @ P.T - (a * dirs).sum(axis=1)[:, None]
         dist = np.sqrt(np.maximum(sq - along * along, 0.0))
         # MSAC score: truncated squared residuals
-        cost = np.minimum(dist, threshold) ** 2
-        best = int(np.argmin(cost.sum(axis=1)))
+        cost = (np.minimum(dist, threshold) ** 2).sum(axis=1)
+        if up is not None and max_elevation_deg < 90.0:
+            steep = np.abs(dirs @ unit(up)) > np.sin(np.radians(max_elevation_deg))
+            if not steep.all():
+                cost[steep] = np.inf
+        best = int(np.argmin(cost))
         inl = dist[best] < threshold
         if inl.sum() < 2:
             inl = np.ones(n, dtype=bool)
@@ -302,7 +322,13 @@ def fit_circle(
     inl = np.ones(n, dtype=bool)
     init: tuple[np.ndarray, float] | None = None
     if n > 3:
-        idx = _pairs(n, iterations, rng, m=3)
+        # half uniform draws, half spread along the sequence (tracks are time-ordered)
+        idx = np.concatenate(
+            [
+                _pairs(n, iterations // 2, rng, m=3),
+                _ordered_tuples(n, iterations - iterations // 2, rng, m=3),
+            ]
+        )
         centres, radii = _circumcircles(uv[idx[:, 0]], uv[idx[:, 1]], uv[idx[:, 2]])
         lo, hi = radius_bounds
         ok = np.isfinite(radii) & (radii >= lo) & (radii <= hi)
@@ -364,7 +390,7 @@ def _circle_lsq(
         return np.column_stack([-d / rho[:, None], -np.ones(len(uv))])
 
     if lo < r0 < hi and len(uv) >= 3:
-        x = least_squares(f, np.r_[c0, r0], jac=jac, method="lm", max_nfev=30).x
+        x = _levenberg_marquardt(f, jac, np.r_[c0, r0])
         if lo <= x[2] <= hi:
             return x[:2], float(x[2])
         r0 = float(x[2])
@@ -383,8 +409,47 @@ def _circle_lsq(
         d = uv - c
         return -d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
 
-    c = least_squares(f2, c0, jac=jac2, method="lm", max_nfev=30).x if len(uv) >= 2 else c0
+    c = _levenberg_marquardt(f2, jac2, c0) if len(uv) >= 2 else c0
     return c, r_fix
+
+
+def _levenberg_marquardt(
+    f: Callable[[np.ndarray], np.ndarray],
+    jac: Callable[[np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    iterations: int = 30,
+    tol: float = 1e-7,
+) -> np.ndarray:
+    """Minimise ``|f(x)|²`` for a problem of two or three parameters (a circle's centre and
+    radius) from a good start.  A dozen lines of numpy instead of :func:`scipy.optimize.
+    least_squares`, whose set-up costs more than the whole solve at this size and is called
+    hundreds of times per track."""
+    x = np.asarray(x0, dtype=np.float64).copy()
+    r = f(x)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(iterations):
+        J = jac(x)
+        A = J.T @ J
+        g = J.T @ r
+        try:
+            step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
+        except np.linalg.LinAlgError:  # degenerate points (all in one place)
+            break
+        x_new = x + step
+        r_new = f(x_new)
+        cost_new = float(r_new @ r_new)
+        if cost_new < cost:
+            x, r, lam = x_new, r_new, lam * 0.3
+            done = cost - cost_new < tol * max(cost, 1e-12) or np.abs(step).max() < 1e-8
+            cost = cost_new
+            if done:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e8:
+                break
+    return x
 
 
 def _normal_2d(uv: np.ndarray) -> np.ndarray:

@@ -59,6 +59,9 @@ class KindRegistry:
         self._kinds: dict[str, KindInfo] = {}
         self._owner: dict[str, str] = {}
         self._status: dict[str, PluginStatus] = {}
+        # (hook, plugin) -> its implementations, last registered first; fits call hooks
+        # thousands of times, pluggy's lookup would dominate
+        self._impls: dict[tuple[str, str], list[Any]] = {}
 
     # ------------------------------------------------------------------ loading
 
@@ -88,6 +91,7 @@ class KindRegistry:
     def register(self, plugin: Any, name: str, *, status: PluginStatus | None = None) -> bool:
         """Register a plugin object (module or instance) under ``name``; True if it loaded."""
         status = status or PluginStatus(name=name)
+        self._impls.clear()
         try:
             self.pm.register(plugin, name=name)
         except Exception as exc:  # pluggy validation of hook signatures
@@ -169,8 +173,12 @@ class KindRegistry:
         something ``check`` rejects (the fault is reported; strict mode raises).
         """
         name = self.owner(kind)
-        impls = [i for i in getattr(self.pm.hook, hook).get_hookimpls() if i.plugin_name == name]
-        for impl in reversed(impls):  # pluggy's order: last registered first
+        impls = self._impls.get((hook, name))
+        if impls is None:
+            found = getattr(self.pm.hook, hook).get_hookimpls()
+            impls = [i for i in reversed(found) if i.plugin_name == name]  # pluggy's order
+            self._impls[(hook, name)] = impls
+        for impl in impls:
             args = {a: kwargs[a] for a in impl.argnames}
             try:
                 result = impl.function(**args)

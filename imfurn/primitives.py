@@ -21,6 +21,9 @@ def _start_index(inliers: np.ndarray) -> int:
     return int(idx[0]) if len(idx) else 0
 
 
+#: Lines steeper than this are no horizontal line's consensus (the kinds reject far less).
+CONSENSUS_MAX_ELEVATION_DEG = 30.0
+
 _line_cache: weakref.WeakKeyDictionary[Track, KindFit] = weakref.WeakKeyDictionary()
 
 
@@ -40,7 +43,13 @@ def horizontal_line(track: Track) -> KindFit:
 
 def _horizontal_line(track: Track) -> KindFit:
     P = track.positions
-    line = fit_line(P, threshold=track.threshold, up=track.up, seed=track.rng)
+    line = fit_line(
+        P,
+        threshold=track.threshold,
+        up=track.up,
+        seed=track.rng,
+        max_elevation_deg=CONSENSUS_MAX_ELEVATION_DEG,
+    )
     s = (P - line.point) @ line.direction
     inl = line.inliers if line.inliers.sum() >= 2 else np.ones(len(P), dtype=bool)
     si = s[inl]
@@ -53,7 +62,7 @@ def _horizontal_line(track: Track) -> KindFit:
     # chord from the first to the last samples (a vertical arc has horizontal-looking inliers)
     X = P[inl] - P[inl].mean(axis=0)
     free = np.linalg.svd(X, full_matrices=False)[2][0] if len(X) >= 2 else direction
-    m = max(1, min(5, len(P) // 4))  # medians of a few samples shrug off an outlier or two
+    m = min(5, max(3, len(P) // 4), len(P))  # medians of 3-5 samples shrug off an outlier
     chord = np.median(P[-m:], axis=0) - np.median(P[:m], axis=0)
     elevations = [np.pi / 2 - axis_angle_to(free, track.up)]
     if np.linalg.norm(chord) > 1e-6:
@@ -189,20 +198,97 @@ def _hinge_from_turning(
         _TURN_TOLERANCE, 0.15 * np.ptp(q_arc[idx])
     ):
         return None
-    # least squares in the plane perpendicular to up: [I | Rot(psi)] (c, w) = p
-    ex = x0
-    ey = y0
-    uv = np.column_stack([P[idx] @ ex, P[idx] @ ey])
-    c, s = np.cos(psi[idx]), np.sin(psi[idx])
-    n = len(idx)
+    uv = np.column_stack([P[idx] @ x0, P[idx] @ y0])
+    turned = sign * psi[idx] - lag  # the door angle the hand's yaw measures, arc sense
+    sol = _hinge_for_angles(uv, sign * turned)
+    theta, var_pos, var_yaw = _fused_angles(uv, sol, sign, turned)
+    sol = _hinge_for_angles(uv, sign * theta)
+    theta, var_pos, var_yaw = _fused_angles(uv, sol, sign, turned)
+    sol = _hinge_ml(uv, turned, sign, sol, theta, var_pos, var_yaw)
+    height = float(np.mean(P[idx] @ up))
+    centre = sol[0] * x0 + sol[1] * y0 + height * up
+    return centre, float(np.hypot(sol[2], sol[3]))
+
+
+#: Gauss–Newton steps of the joint fit of positions and yaw in :func:`_hinge_ml`.
+_ML_STEPS = 6
+#: Floor (rad) of the yaw's noise scale: encoders are not perfect either.
+_MIN_YAW_SIGMA = np.radians(0.2)
+
+
+def _hinge_for_angles(uv: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """``(cx, cy, wx, wy)``: least squares of ``p_i = c + Rot(ψ_i) w`` in the horizontal plane
+    (2D coordinates ``uv``), linear in the hinge ``c`` and the lever ``w``."""
+    c, s = np.cos(psi), np.sin(psi)
+    n = len(uv)
     A = np.zeros((2 * n, 4))
     A[0::2, 0], A[1::2, 1] = 1.0, 1.0
     A[0::2, 2], A[0::2, 3] = c, -s
     A[1::2, 2], A[1::2, 3] = s, c
-    sol, *_ = np.linalg.lstsq(A, uv.reshape(-1), rcond=None)
-    height = float(np.mean(P[idx] @ up))
-    centre = sol[0] * ex + sol[1] * ey + height * up
-    return centre, float(np.hypot(sol[2], sol[3]))
+    return np.linalg.lstsq(A, uv.reshape(-1), rcond=None)[0]
+
+
+def _fused_angles(
+    uv: np.ndarray, sol: np.ndarray, sign: float, turned: np.ndarray
+) -> tuple[np.ndarray, float, float]:
+    """Each sample's door angle (arc sense) from where its position lies about the hinge
+    ``sol`` and from the hand's yaw ``turned``, weighted by their noise; and the two noise
+    variances: the positions' (m², from the radial residuals) and the yaw's (rad², its
+    disagreement with the positions beyond what their noise explains).  A precise yaw
+    (encoders) dominates; a noisy one (a tracker's orientation) only steadies the positions."""
+    centre, w = sol[:2], sol[2:]
+    radius = max(float(np.hypot(*w)), 1e-6)
+    rel = uv - centre
+    rho = np.linalg.norm(rel, axis=1)
+    # the angle that turns w onto the sample, in the arc's sense, unwrapped next to `turned`
+    phi = sign * (np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(w[1], w[0]))
+    phi = turned + (phi - turned + np.pi) % (2 * np.pi) - np.pi
+    var_pos = (1.4826 * float(np.median(np.abs(rho - radius))) + 1e-4) ** 2
+    var_phi = var_pos / radius**2
+    dev = phi - turned
+    offset = float(np.median(dev))  # the grip's yaw relative to the lever w
+    var_yaw = (1.4826 * float(np.median(np.abs(dev - offset)))) ** 2 - var_phi
+    var_yaw = max(var_yaw, _MIN_YAW_SIGMA**2)
+    theta = (phi / var_phi + (turned + offset) / var_yaw) / (1 / var_phi + 1 / var_yaw)
+    return theta, var_pos, var_yaw
+
+
+def _hinge_ml(
+    uv: np.ndarray,
+    turned: np.ndarray,
+    sign: float,
+    sol: np.ndarray,
+    theta: np.ndarray,
+    var_pos: float,
+    var_yaw: float,
+) -> np.ndarray:
+    """The hinge and lever ``(cx, cy, wx, wy)`` that best explain the positions ``uv`` and the
+    yaw-measured door angles ``turned`` together (errors in both): Gauss–Newton over the hinge,
+    the lever and every sample's door angle ``θ_i``, with residuals
+    ``(p_i − c − Rot(±θ_i) w) / σ_pos`` and ``(θ_i − turned_i − δ) / σ_yaw``.  The yaw offset
+    ``δ`` of the grip is the lever's direction, so it is held at its starting value."""
+    n = len(uv)
+    sp, sy = np.sqrt(var_pos), np.sqrt(var_yaw)
+    delta = float(np.median(theta - turned))
+    x = np.r_[sol, theta]
+    rows = np.arange(n)
+    J = np.zeros((3 * n, 4 + n))
+    J[0 : 2 * n : 2, 0] = J[1 : 2 * n : 2, 1] = -1.0 / sp
+    J[2 * n + rows, 4 + rows] = 1.0 / sy
+    for _ in range(_ML_STEPS):
+        c, s = np.cos(sign * x[4:]), np.sin(sign * x[4:])
+        wx, wy = x[2], x[3]
+        pred = np.column_stack([x[0] + c * wx - s * wy, x[1] + s * wx + c * wy])
+        r = np.r_[((uv - pred) / sp).reshape(-1), (x[4:] - turned - delta) / sy]
+        J[0 : 2 * n : 2, 2], J[0 : 2 * n : 2, 3] = -c / sp, s / sp
+        J[1 : 2 * n : 2, 2], J[1 : 2 * n : 2, 3] = -s / sp, -c / sp
+        J[2 * rows, 4 + rows] = sign * (s * wx + c * wy) / sp
+        J[2 * rows + 1, 4 + rows] = -sign * (c * wx - s * wy) / sp
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        x = x + step
+        if np.abs(step[:4]).max() < 1e-6:
+            break
+    return x[:4]
 
 
 def half_normal_log_prior(angle_deg: float, sigma_deg: float, confidence: float) -> float:

@@ -40,6 +40,11 @@ RETREAT_STARTED = 0.01
 RETREAT_STEP = 0.002
 #: "Slow": below this fraction of the track's median speed.
 SLOW_FRACTION = 0.6
+#: The insertion: samples this far (m) from the grasp point, among the last INSERT_LOOKBACK
+#: before the handling phase, lying within INSERT_TOLERANCE (m) of one straight ray into it.
+INSERT_BAND = (0.02, 0.15)
+INSERT_LOOKBACK = 15
+INSERT_TOLERANCE = 0.012
 
 
 def phases_from_handle(positions: np.ndarray, start: int, stop: int) -> Phases:
@@ -75,6 +80,37 @@ def phases_from_handle(positions: np.ndarray, start: int, stop: int) -> Phases:
         release=(stop, b),
         **{"return": (b, n)},
     )
+
+
+def insertion_direction(positions: np.ndarray, start: int, up: np.ndarray) -> np.ndarray | None:
+    """The unit horizontal direction in which the hand moved into the grasp, or None.
+
+    A person pushes the gripper straight onto the handle after a free, curved approach, so the
+    insertion is the straight ray into the grasp point that most of the samples just before the
+    handling phase lie along: every sample in :data:`INSERT_BAND` proposes the ray from itself
+    to the grasp, the ray with the most samples within :data:`INSERT_TOLERANCE` wins (ties: the
+    latest), and the direction is the mean of its supporters'.  Outliers and the end of the
+    approach curve support no common ray.  ``up`` is the gravity-up direction of the frame.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    grasp = np.median(P[max(0, start - 2) : start + 2], axis=0)
+    D = grasp - P[max(0, start - INSERT_LOOKBACK) : start]
+    dist = np.linalg.norm(D, axis=1)
+    band = (dist > INSERT_BAND[0]) & (dist < INSERT_BAND[1])
+    if not band.any():
+        return None
+    B = D[band]
+    U = B / dist[band, None]
+    along = B @ U.T  # [j, c]: sample j's offset along candidate ray c
+    perp2 = np.maximum((dist[band] ** 2)[:, None] - along**2, 0.0)
+    support = (along > 0) & (perp2 < INSERT_TOLERANCE**2)
+    counts = support.sum(axis=0)
+    best = int(np.flatnonzero(counts == counts.max())[-1])
+    v = U[support[:, best]].mean(axis=0)
+    u = np.asarray(up, dtype=np.float64)
+    h = v - (v @ u) * u
+    nrm = float(np.linalg.norm(h))
+    return h / nrm if nrm > 0.3 else None
 
 
 def handle_from_gripper(gripper: np.ndarray) -> tuple[int, int] | None:
@@ -186,9 +222,11 @@ def returns_to_start(positions: np.ndarray) -> bool:
     """Whether the hand ends near where it began (a teaching session's return to the rest pose)
     rather than where the furniture left it: end-to-start distance under a third of the
     track's extent."""
-    P = median_filter(np.asarray(positions, dtype=np.float64), size=(3, 1), mode="nearest")
-    extent = float(np.linalg.norm(np.ptp(P, axis=0)))
-    return bool(np.linalg.norm(P[-1] - P[0]) < extent / 3)
+    P = np.asarray(positions, dtype=np.float64)
+    extent = float(np.linalg.norm(np.ptp(median_filter(P, size=(3, 1), mode="nearest"), axis=0)))
+    # medians of the first and last three samples: an outlier at either end is shrugged off
+    first, last = np.median(P[:3], axis=0), np.median(P[-3:], axis=0)
+    return bool(np.linalg.norm(last - first) < extent / 3)
 
 
 def _path_length(P: np.ndarray) -> float:
@@ -264,11 +302,15 @@ def _monotone_pieces(q: np.ndarray, a: int, b: int, inliers: np.ndarray) -> list
     """Split ``[a, b)`` where the inliers' q reverses direction by more than noise.
 
     A reversal is a retreat of more than 2 cm (or 15 % of the travel so far) from the running
-    extreme; the piece ends at that extreme.
+    extreme; the piece ends at that extreme.  q is taken through a running median of three
+    inliers: an outlier displaced along the curve is still an inlier, and must not split it.
     """
     idx = [i for i in range(a, b) if inliers[i]]
     if len(idx) < 2:
         return [(a, b)]
+    q = q.copy()
+    if len(idx) >= 3:
+        q[idx] = median_filter(q[idx], size=3, mode="nearest")
     pieces: list[tuple[int, int]] = []
     start = ext = idx[0]
     direction = 0.0

@@ -22,6 +22,9 @@ from imfurn.fitting import (
     score_fit,
     select,
     shared_sigma,
+    turn_log_likelihood,
+    turn_residuals,
+    turn_sigma,
 )
 from imfurn.geometry import local_noise, quat_to_matrix
 from imfurn.models import Articulation, Phases
@@ -29,6 +32,7 @@ from imfurn.plugins import KindRegistry, default_registry
 from imfurn.segmentation import (
     handle_from_constraint,
     handle_from_gripper,
+    insertion_direction,
     phases_from_handle,
     returns_to_start,
     trim_ends,
@@ -128,6 +132,55 @@ def analyse_track(
         raise NoKindFits("no furniture kind is registered: install a kind plugin")
     rng = np.random.default_rng(seed)
 
+    trim_fraction = 0.2 if returns_to_start(P) else 0.1
+    attempts: dict[tuple[int, int], _Attempt] = {}
+
+    def attempt(s0: int, e0: int) -> _Attempt:
+        """The final fit of a handling phase ``[s0, e0)``: every kind with the approach as found
+        for it and the hand's turning; then stray samples at its ends (the last of the
+        insertion, the first of the release) that the best fit calls outliers are dropped and
+        it is fitted once more."""
+        if (s0, e0) in attempts:
+            return attempts[(s0, e0)]
+        s, e = (s0, e0) if e0 - s0 >= 3 else (0, n)
+        av, src = _approach(a, R, P, s, u)
+        scored, track = _fit_span(  # type: ignore[misc]
+            reg,
+            kinds,
+            P,
+            s,
+            e,
+            u,
+            av,
+            APPROACH_CONFIDENCE.get(src, 0.0),
+            seed,
+            None,
+            times=T,
+            orientations=R,
+            keep_all=True,
+        )
+        a0, b0 = trim_ends(scored[0].inliers, trim_fraction)
+        if (a0, b0) != (0, e - s) and b0 - a0 >= 4:
+            s, e = s + a0, s + b0
+            av, src = _approach(a, R, P, s, u)
+            scored, track = _fit_span(  # type: ignore[misc]
+                reg,
+                kinds,
+                P,
+                s,
+                e,
+                u,
+                av,
+                APPROACH_CONFIDENCE.get(src, 0.0),
+                seed,
+                None,
+                times=T,
+                orientations=R,
+                keep_all=True,
+            )
+        attempts[(s0, e0)] = _Attempt(scored, track, s, e, src)
+        return attempts[(s0, e0)]
+
     # -- handling phase
     span = handle_from_gripper(g) if g is not None else None
     if span is None:
@@ -144,57 +197,25 @@ def analyse_track(
             return out
 
         def plausible(a0: int, b0: int) -> bool:
-            res = _fit_span(reg, kinds, P, a0, b0, u, gv, gconf, seed, None, keep_all=True)
-            return any(sf.reason is None for sf in res[0])  # type: ignore[index]
+            return any(sf.reason is None for sf in attempt(a0, b0).scored)
 
-        gv, gconf = (a, 1.0) if a is not None else (None, 0.0)
         span = handle_from_constraint(P, candidates, plausible, noise=seg_noise)
-    s, e = span
-    if e - s < 3:
-        s, e = 0, n
-    phases = phases_from_handle(P, s, e)
-    a, a_src = _approach(a, R, P, s, u)
-    result = _fit_span(
-        reg,
-        kinds,
-        P,
-        s,
-        e,
-        u,
-        a,
-        APPROACH_CONFIDENCE.get(a_src, 0.0),
-        seed,
-        None,
-        times=T,
-        orientations=R,
-        keep_all=True,
-    )
-    assert result is not None
-    scored, track = result  # type: ignore[misc]
-    # stray samples at the ends of the stretch (the last of the insertion, the first of the
-    # release): drop those the best fit calls outliers, and fit once more
-    a0, b0 = trim_ends(scored[0].inliers, 0.2 if returns_to_start(P) else 0.1)
-    if (a0, b0) != (0, e - s) and b0 - a0 >= 4:
-        s, e = s + a0, s + b0
-        phases = phases_from_handle(P, s, e)
-        a, a_src = _approach(a if a_src == "given" else None, R, P, s, u)
-        scored, track = _fit_span(  # type: ignore[misc]
-            reg,
-            kinds,
-            P,
-            s,
-            e,
-            u,
-            a,
-            APPROACH_CONFIDENCE.get(a_src, 0.0),
-            seed,
-            None,
-            times=T,
-            orientations=R,
-            keep_all=True,
-        )
+    final = attempt(*span)
+    scored, track, a_src = final.scored, final.track, final.approach_source
+    phases = phases_from_handle(P, final.start, final.stop)
     best = select(scored)
     return TrackAnalysis(best.articulation, scored, phases, a_src, track)
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """The fits of one candidate handling phase ``[start, stop)``, best first."""
+
+    scored: list[ScoredFit]
+    track: Track
+    start: int
+    stop: int
+    approach_source: str
 
 
 def _travel_scale(sf: ScoredFit) -> float:
@@ -254,6 +275,12 @@ def _fit_span(
         score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep)
         for k, f in fits.items()
     ]
+    if track.orientations is not None:
+        turn = _turn_log_likelihoods(reg, scored, fits, track, indep)
+        scored = [
+            score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t)
+            for (k, f), t in zip(fits.items(), turn, strict=True)
+        ]
     scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
     if keep_all:
         return scored, track
@@ -274,6 +301,39 @@ def _fit_span(
 
 
 # ----------------------------------------------------------------------------- helpers
+
+#: Samples per kind at which the board's rotation is asked of the plugin to score the turning.
+TURN_SAMPLES = 12
+
+
+def _turn_log_likelihoods(
+    reg: KindRegistry,
+    scored: list[ScoredFit],
+    fits: dict[str, KindFit],
+    track: Track,
+    independent: float,
+) -> list[float]:
+    """Per kind (in ``fits`` order), the log-likelihood of the hand's orientations: a hand
+    holding the handle turns as the kind's board motion turns at each sample's q (a drawer's
+    not at all, a door's about its hinge).  Scored on up to :data:`TURN_SAMPLES` inliers,
+    scaled to all of them, with one noise scale shared by every kind."""
+    assert track.orientations is not None
+    by_kind = {sf.kind: sf for sf in scored}
+    residuals = []
+    for k, f in fits.items():
+        sf = by_kind[k]
+        idx = np.flatnonzero(sf.inliers)
+        if len(idx) < 3:
+            residuals.append(np.zeros(0))
+            continue
+        idx = idx[np.linspace(0, len(idx) - 1, min(TURN_SAMPLES, len(idx))).round().astype(int)]
+        D = np.array([reg.board_motion(sf.articulation, float(f.q[i]))[:3, :3] for i in idx])
+        residuals.append(turn_residuals(track.orientations[idx], D))
+    sigma = turn_sigma(residuals)
+    return [
+        turn_log_likelihood(a, sigma) * independent * (sf.inliers.sum() / len(a)) if len(a) else 0.0
+        for a, sf in zip(residuals, (by_kind[k] for k in fits), strict=True)
+    ]
 
 
 def _fit(reg: KindRegistry, kind: str, track: Track) -> KindFit | None:
@@ -306,9 +366,8 @@ def _approach(
 ) -> tuple[np.ndarray | None, str]:
     """The approach direction (unit, horizontal) and where it came from.
 
-    Given by the caller; else the hand's z axis at the grasp (orientations); else the insertion:
-    the hand's motion over the last 3–15 cm before the handling phase, leaving out the pause at
-    the grasp.
+    Given by the caller; else the hand's z axis at the grasp (orientations); else the
+    insertion (:func:`~imfurn.segmentation.insertion_direction`).
     """
 
     def horizontal(v: np.ndarray, min_norm: float) -> np.ndarray | None:
@@ -324,18 +383,9 @@ def _approach(
         if v is not None:
             return v, "orientations"
     if start > 0:
-        grasp = np.median(P[max(0, start - 2) : start + 2], axis=0)
-        d = np.linalg.norm(P[:start] - grasp, axis=1)
-        before = np.flatnonzero((d > 0.03) & (d < 0.15))
-        if len(before):
-            # the last few samples of the insertion; a component-wise median of their
-            # directions to the grasp shrugs off one outlier
-            near = before[before > before[-1] - 5][-4:]
-            dirs = grasp - P[near]
-            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-            v = horizontal(np.median(dirs, axis=0), 0.3)
-            if v is not None:
-                return v, "approach phase"
+        v = insertion_direction(P, start, up)
+        if v is not None:
+            return v, "approach phase"
     return None, "unknown"
 
 

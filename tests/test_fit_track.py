@@ -173,3 +173,109 @@ def test_articulation_json_round_trip_after_a_fit():
     back = imfurn.Articulation.model_validate_json(art.model_dump_json())
     assert np.allclose(back.axis, art.axis) and back.kind == art.kind
     assert back.q_range == pytest.approx(art.q_range)
+
+
+# ------------------------------------------------------------------ the cues added for kinds
+
+
+def _door_arc(n: int = 30, radius: float = 0.5, sweep: float = 1.2) -> np.ndarray:
+    q = np.linspace(0.0, sweep, n)
+    return np.column_stack([radius * np.cos(q), radius * np.sin(q), np.full(n, 0.8)]), q
+
+
+def test_the_hands_turning_separates_a_door_from_a_drawer():
+    """A barely curved swing (a wide door, opened a little) is ambiguous from positions; the
+    hand's orientation turning with it (or not) decides."""
+    from imfurn.geometry import matrix_to_quat, rotation_about
+
+    rng = np.random.default_rng(3)
+    P, q = _door_arc(40, radius=1.2, sweep=0.35)
+    P = P - P[0] + [0.8, 0.0, 0.0]
+    P += rng.normal(0.0, 0.004, P.shape)
+    z = np.array([0.0, 0.0, 1.0])
+    turning = matrix_to_quat(np.array([rotation_about(z, qi) for qi in q]))
+    still = matrix_to_quat(np.repeat(np.eye(3)[None], len(q), axis=0))
+    approach = (0.0, -1.0, 0.0)  # the first motion (+y) is out of the board
+    turned = imfurn.analyse_track(P, orientations=turning, approach=approach)
+    held = imfurn.analyse_track(P, orientations=still, approach=approach)
+    score = {c.kind: c.score for c in turned.candidates}
+    score_still = {c.kind: c.score for c in held.candidates}
+    # turning with the arc favours the door, a hand that does not turn favours the drawer
+    assert (
+        score["rotating_door"] - score["drawer"]
+        < score_still["rotating_door"] - score_still["drawer"] - 10
+    )
+
+
+def test_hinge_from_noisy_turning_beats_the_hinge_from_positions_alone():
+    """Positions with 5 mm noise and a yaw with 2° noise: fitting both together (errors in both)
+    finds the hinge better than either the arc or the turning alone."""
+    from imfurn.geometry import matrix_to_quat, rotation_about
+
+    z = np.array([0.0, 0.0, 1.0])
+    errs_both, errs_pos = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        P, q = _door_arc(30, radius=0.45, sweep=1.0)
+        P += rng.normal(0.0, 0.005, P.shape)
+        yaw = q + rng.normal(0.0, np.radians(2.0), len(q))
+        R = matrix_to_quat(np.array([rotation_about(z, a) for a in yaw]))
+        both = imfurn.fit_track(P, orientations=R, approach=(0.0, -1.0, 0.0), kind="rotating_door")
+        pos = imfurn.fit_track(P, approach=(0.0, -1.0, 0.0), kind="rotating_door")
+        errs_both.append(np.hypot(*both.origin[:2]))
+        errs_pos.append(np.hypot(*pos.origin[:2]))
+    assert np.median(errs_both) < 0.8 * np.median(errs_pos)
+    assert np.median(errs_both) < 0.006
+
+
+def test_insertion_direction_ignores_the_curved_approach_and_outliers():
+    from imfurn.segmentation import insertion_direction
+
+    rng = np.random.default_rng(0)
+    grasp = np.array([0.8, 0.1, 0.7])
+    into = np.array([np.cos(0.3), np.sin(0.3), 0.0])
+    # a curved free approach ending 8 cm in front of the handle, then a straight push in
+    t = np.linspace(0.0, 1.0, 8)[:, None]
+    pre = grasp - 0.08 * into
+    start = np.array([0.25, -0.3, 0.6])
+    mid = 0.5 * (start + pre) + [0.0, 0.3, 0.2]
+    curve = (1 - t) ** 2 * start + 2 * (1 - t) * t * mid + t**2 * pre
+    push = pre + np.linspace(0.0, 1.0, 5)[:, None] * (grasp - pre)
+    pause = np.repeat(grasp[None], 3, axis=0)
+    P = np.vstack([curve, push, pause, grasp + [0.0, 0.0, 0.001]])
+    P = P + rng.normal(0.0, 0.002, P.shape)
+    P[len(curve) + 1] += [0.0, 0.06, 0.0]  # an outlier in the insertion
+    v = insertion_direction(P, len(P) - 1, np.array([0.0, 0.0, 1.0]))
+    assert v is not None
+    assert np.degrees(np.arccos(np.clip(v @ into, -1, 1))) < 4
+
+
+def test_an_outlier_along_the_motion_does_not_split_the_handling_phase():
+    from imfurn.segmentation import _monotone_pieces
+
+    q = np.r_[np.linspace(0.0, 0.3, 30)]
+    q[12] = 0.2  # displaced along the line: an inlier of the line fit, far ahead
+    pieces = _monotone_pieces(q, 0, len(q), np.ones(len(q), dtype=bool))
+    assert pieces == [(0, len(q))]
+
+
+def test_returns_to_start_is_not_fooled_by_an_outlier_at_the_end():
+    from imfurn.segmentation import returns_to_start
+
+    t = np.linspace(0.0, 2 * np.pi, 40)
+    loop = np.column_stack([0.3 * np.sin(t), 0.2 * (1 - np.cos(t)), np.zeros_like(t)])
+    assert returns_to_start(loop)
+    loop[-1] += [0.15, 0.1, 0.0]
+    assert returns_to_start(loop)
+
+
+def test_densely_sampled_handling_alone_is_fitted():
+    """300 samples of one drawer pull with 5 mm noise: the steps are smaller than the noise,
+    which must not read as going back and forth."""
+    rng = np.random.default_rng(5)
+    s = np.linspace(0.0, 0.35, 300)
+    P = np.column_stack([0.8 - s, np.zeros_like(s), np.full_like(s, 0.6)])
+    P += rng.normal(0.0, 0.005, P.shape)
+    art = imfurn.fit_track(P, approach=(1.0, 0.0, 0.0))
+    assert art.kind == "drawer"
+    assert np.degrees(axis_angle_to(art.axis, (-1.0, 0.0, 0.0))) < 1.0

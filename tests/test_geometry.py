@@ -52,6 +52,21 @@ def test_line_fit_ignores_outliers_and_stays_horizontal():
     assert fit.inliers.sum() >= 45
 
 
+def test_line_consensus_skips_steeper_lines_than_allowed():
+    """A long steep free motion beside a short level pull: the horizontal consensus must take
+    the pull, not tilt the steep line flat and keep no inliers."""
+    rng = np.random.default_rng(4)
+    steep = np.outer(np.linspace(0, 0.6, 40), g.unit(np.array([0.3, 0.0, 1.0])))
+    level = np.array([0.8, 0.0, 0.5]) + np.outer(np.linspace(0, 0.25, 15), [0.0, 1.0, 0.0])
+    P = np.vstack([steep, level]) + rng.normal(0, 0.002, (55, 3))
+    up = np.array([0, 0, 1.0])
+    fit = g.fit_line(P, threshold=0.01, up=up, seed=0, max_elevation_deg=30.0)
+    assert fit.inliers[40:].all()
+    assert np.degrees(g.axis_angle_to(fit.direction, [0.0, 1.0, 0.0])) < 2.0
+    unconstrained = g.fit_line(P, threshold=0.01, up=up, seed=0)
+    assert unconstrained.inliers.sum() < 15
+
+
 def test_circle_fit_recovers_centre_and_radius_despite_outliers():
     rng = np.random.default_rng(2)
     P = _arc((0.3, -0.4), 0.55, 0.1, 1.4, 50) + rng.normal(0, 0.003, (50, 3))
