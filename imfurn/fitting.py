@@ -47,6 +47,8 @@ class Track:
     matrices or None; ``up`` the unit gravity-up direction; ``approach`` the unit horizontal
     direction in which the hand approached the board (into the furniture) or None;
     ``approach_confidence`` 1 when given by the caller, lower when inferred, 0 when unknown;
+    ``approach_sigma_deg`` how far (1 σ) the approach may be off the board's normal, by its
+    source (None when unknown);
     ``noise`` the robust position noise (m); ``threshold`` the inlier distance (m); ``rng`` a
     seeded generator for sample consensus.
     """
@@ -60,6 +62,7 @@ class Track:
     orientations: np.ndarray | None = None
     approach: np.ndarray | None = None
     approach_confidence: float = 0.0
+    approach_sigma_deg: float | None = None
 
     @property
     def n(self) -> int:

@@ -390,7 +390,9 @@ def _circle_lsq(
         return np.column_stack([-d / rho[:, None], -np.ones(len(uv))])
 
     if lo < r0 < hi and len(uv) >= 3:
-        x = _levenberg_marquardt(f, jac, np.r_[c0, r0])
+        # a nearly straight arc runs off toward an unbounded radius: stop once it leaves the
+        # bounds well, and fit the centre at the bound instead
+        x = _levenberg_marquardt(f, jac, np.r_[c0, r0], leave=lambda x: x[2] > 1.5 * hi)
         if lo <= x[2] <= hi:
             return x[:2], float(x[2])
         r0 = float(x[2])
@@ -419,11 +421,12 @@ def _levenberg_marquardt(
     x0: np.ndarray,
     iterations: int = 30,
     tol: float = 1e-7,
+    leave: Callable[[np.ndarray], bool] | None = None,
 ) -> np.ndarray:
     """Minimise ``|f(x)|²`` for a problem of two or three parameters (a circle's centre and
     radius) from a good start.  A dozen lines of numpy instead of :func:`scipy.optimize.
     least_squares`, whose set-up costs more than the whole solve at this size and is called
-    hundreds of times per track."""
+    hundreds of times per track.  ``leave(x)`` ends it early (the solution left its domain)."""
     x = np.asarray(x0, dtype=np.float64).copy()
     r = f(x)
     cost = float(r @ r)
@@ -441,6 +444,8 @@ def _levenberg_marquardt(
         cost_new = float(r_new @ r_new)
         if cost_new < cost:
             x, r, lam = x_new, r_new, lam * 0.3
+            if leave is not None and leave(x):
+                break
             done = cost - cost_new < tol * max(cost, 1e-12) or np.abs(step).max() < 1e-8
             cost = cost_new
             if done:

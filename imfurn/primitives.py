@@ -8,12 +8,22 @@ plugin adds its prior knowledge (limits, ``reason``, ``log_prior``).  Frames: th
 from __future__ import annotations
 
 import dataclasses
-import weakref
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+from typing import Any
 
 import numpy as np
 
 from imfurn.fitting import KindFit, Track
-from imfurn.geometry import angle_between, axis_angle_to, fit_circle, fit_line, unit
+from imfurn.geometry import (
+    angle_between,
+    axis_angle_to,
+    fit_circle,
+    fit_line,
+    rotation_about,
+    unit,
+)
 
 
 def _start_index(inliers: np.ndarray) -> int:
@@ -24,7 +34,34 @@ def _start_index(inliers: np.ndarray) -> int:
 #: Lines steeper than this are no horizontal line's consensus (the kinds reject far less).
 CONSENSUS_MAX_ELEVATION_DEG = 30.0
 
-_line_cache: weakref.WeakKeyDictionary[Track, KindFit] = weakref.WeakKeyDictionary()
+#: Robust fits by their input within one :func:`shared_fits` block: the kinds that share a
+#: primitive, and the segmentation's fit of a track that is all handling phase, fit the same
+#: points once.
+_FITS: ContextVar[dict[tuple[Any, ...], Any] | None] = ContextVar("imfurn_fits", default=None)
+
+
+@contextmanager
+def shared_fits() -> Iterator[None]:
+    """Within this block, the primitives fit the same points (with the same threshold and
+    bounds) once; :func:`imfurn.analyse_track` opens one per track."""
+    token = _FITS.set({})
+    try:
+        yield
+    finally:
+        _FITS.reset(token)
+
+
+def _shared_fit(name: str, track: Track, compute: Callable[[], Any], *extra: Any) -> Any:
+    """``compute()``, or its result for the same points, threshold, up and ``extra`` inside a
+    :func:`shared_fits` block (results are read-only by convention)."""
+    cache = _FITS.get()
+    if cache is None:
+        return compute()
+    P = np.ascontiguousarray(track.positions)
+    key = (name, P.shape, P.tobytes(), track.threshold, tuple(track.up), *extra)
+    if key not in cache:
+        cache[key] = compute()
+    return cache[key]
 
 
 def horizontal_line(track: Track) -> KindFit:
@@ -35,20 +72,21 @@ def horizontal_line(track: Track) -> KindFit:
     above the horizontal, ``approach_angle_deg`` between the line and the approach direction (when
     known; 0° = along the approach, 90° = across).  Several kinds share one fit per track.
     """
-    cached = _line_cache.get(track)
-    if cached is None:
-        cached = _line_cache[track] = _horizontal_line(track)
-    return dataclasses.replace(cached, params=dict(cached.params))
+    return _horizontal_line(track)
 
 
 def _horizontal_line(track: Track) -> KindFit:
     P = track.positions
-    line = fit_line(
-        P,
-        threshold=track.threshold,
-        up=track.up,
-        seed=track.rng,
-        max_elevation_deg=CONSENSUS_MAX_ELEVATION_DEG,
+    line = _shared_fit(
+        "line",
+        track,
+        lambda: fit_line(
+            P,
+            threshold=track.threshold,
+            up=track.up,
+            seed=track.rng,
+            max_elevation_deg=CONSENSUS_MAX_ELEVATION_DEG,
+        ),
     )
     s = (P - line.point) @ line.direction
     inl = line.inliers if line.inliers.sum() >= 2 else np.ones(len(P), dtype=bool)
@@ -81,6 +119,59 @@ def _horizontal_line(track: Track) -> KindFit:
     )
 
 
+def square_to_board(track: Track, fit: KindFit, *, across: bool, kind_sigma_deg: float) -> KindFit:
+    """A horizontal line's direction drawn toward what the kind knows of it: along the board's
+    normal (a drawer, ``across=False``) or across it (a sliding door, ``across=True``), with the
+    approach standing for the normal.
+
+    A maximum a posteriori direction: the line fit's own information about its heading (the
+    spread of the inliers along it over their perpendicular noise, counted as independent only
+    as far as the residuals are uncorrelated) against a Gaussian prior of variance
+    ``kind_sigma_deg² + approach_sigma_deg²`` (how square the kind's motion is to its board,
+    and how square the approach is).  The line keeps its centroid.  Unchanged when the
+    approach or its accuracy is unknown, or when they disagree by more than three prior σ (the
+    prior does not hold there).  ``q``, ``origin`` and ``residuals`` follow the new direction;
+    ``params`` are kept (the selection priors are judged on the line as fitted).
+    """
+    if track.approach is None or track.approach_sigma_deg is None:
+        return fit
+    up = unit(track.up)
+    d = unit(fit.axis - (fit.axis @ up) * up)
+    target = unit(track.approach - (track.approach @ up) * up)
+    if across:
+        target = np.cross(up, target)
+    if target @ d < 0:
+        target = -target
+    sigma = np.radians(np.hypot(kind_sigma_deg, track.approach_sigma_deg))
+    angle = float(np.arctan2(np.cross(d, target) @ up, d @ target))
+    P = track.positions
+    inl = fit.residuals < track.threshold
+    if abs(angle) > 3 * sigma or inl.sum() < 3:
+        return fit
+    X = P[inl] - P[inl].mean(axis=0)
+    X -= np.outer(X @ up, up)
+    along, perp = X @ d, X @ np.cross(up, d)
+    r = perp - perp.mean()
+    rho = float(np.clip((r[1:] @ r[:-1]) / max(float(r @ r), 1e-12), 0.0, 0.95))
+    noise2 = max(float(np.var(perp)), track.noise**2, 1e-8)
+    info_fit = max(float(along @ along - perp @ perp), 0.0) / noise2 * (1 - rho) / (1 + rho)
+    info_prior = 1.0 / sigma**2
+    axis = rotation_about(up, angle * info_prior / (info_fit + info_prior)) @ d
+    centre = P[inl].mean(axis=0)
+    rel = P - centre
+    q = rel @ axis
+    k = max(1, min(3, int(inl.sum()) // 5))
+    q0 = float(np.median(q[inl][:k]))
+    return dataclasses.replace(
+        fit,
+        axis=axis,
+        origin=centre + q0 * axis,
+        residuals=np.linalg.norm(rel - np.outer(q, axis), axis=1),
+        q=q - q0,
+        params=dict(fit.params),
+    )
+
+
 def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> KindFit:
     """A revolute joint about a vertical axis (rotating door): a circle about ``up``.
 
@@ -92,12 +183,18 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
     or inferred from the motion) and ``swept_deg``.
     """
     P = track.positions
-    circ = fit_circle(
-        P,
-        axis=track.up,
-        threshold=track.threshold,
-        seed=track.rng,
-        radius_bounds=(min_radius, max_radius),
+    circ = _shared_fit(
+        "circle",
+        track,
+        lambda: fit_circle(
+            P,
+            axis=track.up,
+            threshold=track.threshold,
+            seed=track.rng,
+            radius_bounds=(min_radius, max_radius),
+        ),
+        min_radius,
+        max_radius,
     )
     inl = circ.inliers if circ.inliers.sum() >= 3 else np.ones(len(P), dtype=bool)
     up = unit(track.up)

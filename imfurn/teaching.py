@@ -29,6 +29,7 @@ from imfurn.fitting import (
 from imfurn.geometry import local_noise, quat_to_matrix
 from imfurn.models import Articulation, Phases
 from imfurn.plugins import KindRegistry, default_registry
+from imfurn.primitives import shared_fits
 from imfurn.segmentation import (
     handle_from_constraint,
     handle_from_gripper,
@@ -44,6 +45,10 @@ MAX_SEGMENTATION_NOISE = 0.008
 #: How far each source of the approach direction is trusted (1 = given by the caller).
 #: Hard limits on directions apply from 0.5 up; below, priors are soft.
 APPROACH_CONFIDENCE = {"given": 1.0, "orientations": 0.8, "approach phase": 0.4}
+#: How far (degrees, 1 σ) each source of the approach may be off the board's normal: a caller
+#: knows the furniture's pose; a gripper closed on a handle sits square to the board within a
+#: degree or two; the direction of the insertion is a person's.
+APPROACH_SIGMA_DEG = {"given": 1.0, "orientations": 1.5, "approach phase": 5.0}
 
 
 @dataclass(frozen=True)
@@ -112,6 +117,34 @@ def analyse_track(
     source: str = "track",
 ) -> TrackAnalysis:
     """Like :func:`fit_track`, returning the full :class:`TrackAnalysis`."""
+    with shared_fits():
+        return _analyse(
+            positions,
+            times=times,
+            orientations=orientations,
+            up=up,
+            approach=approach,
+            kind=kind,
+            gripper=gripper,
+            seed=seed,
+            registry=registry,
+            source=source,
+        )
+
+
+def _analyse(
+    positions: object,
+    *,
+    times: object | None,
+    orientations: object | None,
+    up: Sequence[float],
+    approach: Sequence[float] | None,
+    kind: str | None,
+    gripper: object | None,
+    seed: int,
+    registry: KindRegistry | None,
+    source: str,
+) -> TrackAnalysis:
     reg = registry or default_registry()
     P = _positions(positions, source)
     n = len(P)
@@ -143,41 +176,16 @@ def analyse_track(
         if (s0, e0) in attempts:
             return attempts[(s0, e0)]
         s, e = (s0, e0) if e0 - s0 >= 3 else (0, n)
-        av, src = _approach(a, R, P, s, u)
-        scored, track = _fit_span(  # type: ignore[misc]
-            reg,
-            kinds,
-            P,
-            s,
-            e,
-            u,
-            av,
-            APPROACH_CONFIDENCE.get(src, 0.0),
-            seed,
-            None,
-            times=T,
-            orientations=R,
-            keep_all=True,
-        )
+
+        def fit(s: int, e: int) -> tuple[list[ScoredFit], Track, str]:
+            av, src = _approach(a, R, P, s, u)
+            return (*_fit_span(reg, kinds, P, s, e, u, av, src, seed, times=T, orientations=R), src)
+
+        scored, track, src = fit(s, e)
         a0, b0 = trim_ends(scored[0].inliers, trim_fraction)
         if (a0, b0) != (0, e - s) and b0 - a0 >= 4:
             s, e = s + a0, s + b0
-            av, src = _approach(a, R, P, s, u)
-            scored, track = _fit_span(  # type: ignore[misc]
-                reg,
-                kinds,
-                P,
-                s,
-                e,
-                u,
-                av,
-                APPROACH_CONFIDENCE.get(src, 0.0),
-                seed,
-                None,
-                times=T,
-                orientations=R,
-                keep_all=True,
-            )
+            scored, track, src = fit(s, e)
         attempts[(s0, e0)] = _Attempt(scored, track, s, e, src)
         return attempts[(s0, e0)]
 
@@ -218,11 +226,6 @@ class _Attempt:
     approach_source: str
 
 
-def _travel_scale(sf: ScoredFit) -> float:
-    a = sf.articulation
-    return float(a.radius) if a.joint_type == "revolute" and a.radius else 1.0
-
-
 def _fit_span(
     reg: KindRegistry,
     kinds: list[str],
@@ -231,23 +234,16 @@ def _fit_span(
     e: int,
     up: np.ndarray,
     approach: np.ndarray | None,
-    confidence: float,
+    approach_source: str,
     seed: int,
-    noise: float | None,
     *,
     times: np.ndarray | None = None,
     orientations: np.ndarray | None = None,
-    trim: bool = True,
-    keep_all: bool = False,
-) -> object:
-    """Fit every kind to ``P[s:e]``.
-
-    With ``trim`` (segmentation), stray samples at the ends are cut from the best plausible fit
-    and the result is ``(best ScoredFit, (start, stop))`` or None when no kind is plausible.
-    With ``keep_all`` the result is ``(all ScoredFits best first, Track)``.
-    """
+) -> tuple[list[ScoredFit], Track]:
+    """Fit every kind to ``P[s:e]``: all the scored fits, plausible ones first and each group
+    best first, and the :class:`Track` they were fitted to."""
     Ph = P[s:e]
-    nz = min(local_noise(Ph), MAX_SEGMENTATION_NOISE) if noise is None else noise
+    nz = min(local_noise(Ph), MAX_SEGMENTATION_NOISE)
     track = Track(
         positions=Ph,
         up=up,
@@ -257,7 +253,8 @@ def _fit_span(
         times=None if times is None else times[s:e],
         orientations=None if orientations is None else orientations[s:e],
         approach=approach,
-        approach_confidence=confidence,
+        approach_confidence=APPROACH_CONFIDENCE.get(approach_source, 0.0),
+        approach_sigma_deg=APPROACH_SIGMA_DEG.get(approach_source),
     )
     fits: dict[str, KindFit] = {}
     for k in kinds:
@@ -265,39 +262,20 @@ def _fit_span(
         if f is not None:
             fits[k] = f
     if not fits:
-        if keep_all:
-            raise NoKindFits("no kind plugin produced a fit (see `imfurn plugins`)")
-        return None
+        raise NoKindFits("no kind plugin produced a fit (see `imfurn plugins`)")
     sigma = shared_sigma(list(fits.values()), nz)
     indep = effective_fraction(list(fits.values()))
     infos = reg.kinds()
-    scored = [
-        score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep)
-        for k, f in fits.items()
-    ]
+    turn = [0.0] * len(fits)
     if track.orientations is not None:
-        turn = _turn_log_likelihoods(reg, scored, fits, track, indep)
-        scored = [
-            score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t)
-            for (k, f), t in zip(fits.items(), turn, strict=True)
-        ]
+        plain = [score_fit(k, f, track, sigma, independent=indep) for k, f in fits.items()]
+        turn = _turn_log_likelihoods(reg, plain, fits, track, indep)
+    scored = [
+        score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t)
+        for (k, f), t in zip(fits.items(), turn, strict=True)
+    ]
     scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
-    if keep_all:
-        return scored, track
-    ok = [sf for sf in scored if sf.reason is None]
-    if not ok:
-        # a stretch with strays at its ends: trim them by the best candidate's inliers once
-        if not trim:
-            return None
-        a0, b0 = trim_ends(scored[0].inliers)
-        if (a0, b0) == (0, len(Ph)) or b0 - a0 < 4:
-            return None
-        return _fit_span(
-            reg, kinds, P, s + a0, s + b0, up, approach, confidence, seed, noise, trim=False
-        )
-    best = ok[0]
-    a0, b0 = trim_ends(best.inliers) if trim else (0, len(Ph))
-    return best, (s + a0, s + b0)
+    return scored, track
 
 
 # ----------------------------------------------------------------------------- helpers

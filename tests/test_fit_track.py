@@ -279,3 +279,67 @@ def test_densely_sampled_handling_alone_is_fitted():
     art = imfurn.fit_track(P, approach=(1.0, 0.0, 0.0))
     assert art.kind == "drawer"
     assert np.degrees(axis_angle_to(art.axis, (-1.0, 0.0, 0.0))) < 1.0
+
+
+def _short_pull(direction_deg: float, n: int = 12, noise: float = 0.004, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    d = np.array([np.cos(np.radians(direction_deg)), np.sin(np.radians(direction_deg)), 0.0])
+    P = np.array([0.8, 0.0, 0.6]) + np.outer(np.linspace(0.0, 0.2, n), d)
+    return P + rng.normal(0.0, noise, P.shape), d
+
+
+def test_a_drawer_line_is_drawn_toward_the_boards_normal_by_its_uncertainty():
+    """MAP heading: a short, noisy pull leans toward the approach; never past it, and not at
+    all when the approach is unknown or disagrees beyond the prior."""
+    from imfurn.fitting import Track
+    from imfurn.primitives import horizontal_line, square_to_board
+
+    up = np.array([0.0, 0.0, 1.0])
+    normal = np.array([-1.0, 0.0, 0.0])  # the approach: into the board
+    P, _ = _short_pull(178.0, n=10, noise=0.006)
+    base = dict(positions=P, up=up, threshold=0.02, noise=0.006, rng=np.random.default_rng(0))
+    plain = horizontal_line(Track(**base))
+    plain_err = np.degrees(axis_angle_to(plain.axis, normal))
+    lean = square_to_board(
+        Track(**base, approach=normal, approach_confidence=1.0, approach_sigma_deg=1.0),
+        plain,
+        across=False,
+        kind_sigma_deg=0.5,
+    )
+    lean_err = np.degrees(axis_angle_to(lean.axis, normal))
+    assert 0.0 <= lean_err < plain_err
+    assert lean.axis @ plain.axis > 0  # same sense of motion
+    assert abs(lean.q[:2].mean()) < 0.005 and lean.q[-1] > 0.15  # q from 0, opening
+    unknown = square_to_board(
+        Track(**base, approach=normal), plain, across=False, kind_sigma_deg=0.5
+    )
+    assert unknown is plain
+    # an approach 20° away from a well-determined line: the prior does not hold there
+    P2, _ = _short_pull(160.0, n=60, noise=0.002)
+    base2 = dict(base, positions=P2, noise=0.002)
+    fit2 = horizontal_line(Track(**base2))
+    far = square_to_board(
+        Track(**base2, approach=normal, approach_confidence=1.0, approach_sigma_deg=1.0),
+        fit2,
+        across=False,
+        kind_sigma_deg=0.5,
+    )
+    assert far is fit2
+
+
+def test_fits_of_the_same_points_are_shared_only_within_one_analysis():
+    from imfurn.fitting import Track
+    from imfurn.primitives import horizontal_line, shared_fits
+
+    P, _ = _short_pull(180.0, n=30)
+    up = np.array([0.0, 0.0, 1.0])
+
+    def track() -> Track:
+        return Track(P.copy(), up, 0.02, 0.004, np.random.default_rng(0))
+
+    with shared_fits():
+        a, b = horizontal_line(track()), horizontal_line(track())
+        assert a.residuals is b.residuals  # one fit for two tracks of the same points
+    c = horizontal_line(track())
+    assert c.residuals is not a.residuals
+    np.testing.assert_allclose(c.residuals, a.residuals)

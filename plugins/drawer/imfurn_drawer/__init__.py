@@ -13,7 +13,7 @@ from imfurn.fitting import KindFit, Track
 from imfurn.geometry import prismatic_motion
 from imfurn.hookspecs import hookimpl
 from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.primitives import half_normal_log_prior, horizontal_line
+from imfurn.primitives import half_normal_log_prior, horizontal_line, square_to_board
 
 KIND = "drawer"
 PRIORS = {
@@ -22,6 +22,7 @@ PRIORS = {
     "max_elevation_deg": 10.0,  # the runners are horizontal
     "max_approach_angle_deg": 15.0,  # the pull is along the board normal
     "approach_sigma_deg": 6.0,
+    "square_sigma_deg": 0.5,  # how square the motion is to the board (estimation prior)
 }
 
 
@@ -64,7 +65,7 @@ def imfurn_fit(kind: str, track: Track) -> KindFit | None:
         fit.log_prior = half_normal_log_prior(
             angle, PRIORS["approach_sigma_deg"], track.approach_confidence
         )
-    return fit
+    return square_to_board(track, fit, across=False, kind_sigma_deg=PRIORS["square_sigma_deg"])
 
 
 @hookimpl
