@@ -27,6 +27,8 @@ PRIORS = {
     "typical_min_swept_deg": 25.0,  # soft: teaching swings a door at least this far
     "swept_sigma_deg": 5.0,
     "max_hinge_off_plane_deg": 50.0,  # hinge direction from the grasp vs. the board's plane
+    "hinge_plane_free_deg": 25.0,  # soft: within this, any angle off the plane is as likely
+    "hinge_plane_sigma_deg": 10.0,  # and beyond it the prior falls off with this scale
 }
 
 
@@ -71,9 +73,14 @@ def imfurn_fit(kind: str, track: Track) -> KindFit | None:
             "behind the grasp); a door's hinge is at the board's edge"
         )
     z = np.log(max(r, 1e-6) / PRIORS["typical_radius"]) / PRIORS["radius_sigma_log"]
-    # the chord of a swing may point anywhere relative to the approach
+    # the chord of a swing may point anywhere relative to the approach, but the hinge stands
+    # at the board's edge: seen from the grasp, near the board's plane (off it by the handle's
+    # standoff and the approach's error); further off, ever less likely
     confidence = track.approach_confidence if track.approach is not None else 0.0
-    fit.log_prior = -0.5 * z * z + uniform_angle_log_prior(confidence)
+    beyond = max(0.0, off_plane - PRIORS["hinge_plane_free_deg"]) / PRIORS["hinge_plane_sigma_deg"]
+    fit.log_prior = (
+        -0.5 * z * z + uniform_angle_log_prior(confidence) - 0.5 * beyond**2 * min(confidence, 1.0)
+    )
     if swept < PRIORS["typical_min_swept_deg"]:
         # a person teaching a door opens it wide; a barely curved swing is more likely a slide
         z = (PRIORS["typical_min_swept_deg"] - swept) / PRIORS["swept_sigma_deg"]
