@@ -210,6 +210,8 @@ def trim_release(q: np.ndarray, s: int, e: int, slow: np.ndarray) -> tuple[int, 
         a, b = a + s, b + s
         if b - a < 2 or a <= s + 2:
             continue
+        if b >= e and e >= len(q) - 1:
+            return s, e  # the track ends slowing down on the curve: no retreat to cut off
         after = abs(float(q[e - 1] - q[a]))
         if after < min(RETREAT, total / 3):
             # the hand slows down, stops and lets go somewhere in the slow run: cut midway

@@ -343,3 +343,16 @@ def test_fits_of_the_same_points_are_shared_only_within_one_analysis():
     c = horizontal_line(track())
     assert c.residuals is not a.residuals
     np.testing.assert_allclose(c.residuals, a.residuals)
+
+
+def test_a_track_of_the_handling_alone_keeps_its_slow_end():
+    """A pull recorded alone (no release, no return) slows to a stop on the curve: nothing
+    after it to cut off as a release."""
+    rng = np.random.default_rng(2)
+    u = np.linspace(0.0, 1.0, 120)
+    s = 0.35 * (10 * u**3 - 15 * u**4 + 6 * u**5)  # minimum jerk: slow at both ends
+    P = np.column_stack([0.8 - s, np.zeros_like(s), np.full_like(s, 0.6)])
+    P += rng.normal(0.0, 0.003, P.shape)
+    an = imfurn.analyse_track(P, approach=(1.0, 0.0, 0.0))
+    assert an.articulation.kind == "drawer"
+    assert an.phases.handle[1] >= len(P) - 2
