@@ -101,6 +101,7 @@ class ScoredFit:
     score: float
     reason: str | None
     inliers: np.ndarray
+    q: np.ndarray | None = None  #: each sample's joint coordinate (KindFit.q)
 
 
 def inlier_threshold(noise: float) -> float:
@@ -147,21 +148,30 @@ def log_likelihood(residuals: np.ndarray, sigma: float, extent: float) -> float:
     return float(np.sum(np.log(gauss + uniform)))
 
 
-def turn_residuals(R: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """Angles (rad) by which the hand's rotations ``R`` (N, 3, 3) depart from a fixed grip
-    carried by the board's rotations ``D`` (N, 3, 3), both in the track's frame.
+def grip(R: np.ndarray, D: np.ndarray) -> tuple[Rotation, np.ndarray]:
+    """The hand's fixed grip on the board, ``X`` with ``R_i ≈ D_i X`` for the hand's rotations
+    ``R`` (N, 3, 3) and the board's ``D`` (N, 3, 3) (track frame), and the angles (rad) by which
+    each sample departs from it.
 
-    A hand holding the handle turns with the board: ``R_i = D_i X`` for one grip ``X``, taken
-    as the rotation mean of ``D_i^T R_i`` (again over the samples within three median
-    residuals, so that a slip does not bias it).
+    ``X`` is the rotation mean of ``D_i^T R_i``, taken again over the samples within three
+    median residuals so that a slip does not bias it; with the board closed (``D = I``) it is
+    the hand's rotation at the grasp.
     """
     G = Rotation.from_matrix(np.einsum("nji,njk->nik", D, R))
     X = G.mean()
     angles = (X.inv() * G).magnitude()
     keep = angles <= 3.0 * max(float(np.median(angles)), 1e-6)
     if 3 <= keep.sum() < len(angles):
-        angles = (G[keep].mean().inv() * G).magnitude()
-    return angles
+        X = G[keep].mean()
+        angles = (X.inv() * G).magnitude()
+    return X, angles
+
+
+def turn_residuals(R: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Angles (rad) by which the hand's rotations ``R`` (N, 3, 3) depart from a fixed grip
+    carried by the board's rotations ``D`` (N, 3, 3), both in the track's frame: a hand
+    holding the handle turns with the board (:func:`grip`)."""
+    return grip(R, D)[1]
 
 
 def turn_log_likelihood(angles: np.ndarray, sigma: float) -> float:
@@ -247,7 +257,7 @@ def score_fit(
         params=dict(fit.params),
     )
     score = float(bic) - 2.0 * fit.log_prior - 2.0 * np.log(prior_weight)
-    return ScoredFit(kind, art, score, reason, inl)
+    return ScoredFit(kind, art, score, reason, inl, q)
 
 
 #: Joint coordinates are judged for progress on at most about this many block medians.

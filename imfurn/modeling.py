@@ -46,7 +46,8 @@ def furniture_frame(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarra
     if art.joint_type == "revolute" and art.radius is not None:
         rel = grasp - art.origin
         rel -= (rel @ art.axis) * art.axis
-        grasp = art.origin + unit(rel) * art.radius
+        direction = _closed_direction(analysis, positions)
+        grasp = art.origin + (unit(rel) if direction is None else direction) * art.radius
     else:  # the line's point at q = 0
         grasp = art.origin.copy()
     approach = analysis.track.approach
@@ -56,6 +57,28 @@ def furniture_frame(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarra
     x = unit(x)
     R = np.column_stack([x, np.cross(UP, x), UP])
     return make_pose(R, grasp)
+
+
+def _closed_direction(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarray | None:
+    """For a revolute fit: the unit direction from the hinge to the grasp with the furniture
+    closed, from every inlier of the handling phase carried back by its own fitted joint
+    coordinate (a circular median), rather than from the first samples alone; None without
+    per-sample coordinates."""
+    art = analysis.articulation
+    best = next((c for c in analysis.candidates if c.articulation is art), None)
+    if best is None or best.q is None or best.inliers.sum() < 3:
+        return None
+    s = analysis.phases.handle[0]
+    idx = np.flatnonzero(best.inliers)
+    axis = unit(art.axis)
+    rel = positions[s + idx] - art.origin
+    rel -= np.outer(rel @ axis, axis)
+    ref = unit(rel[0])
+    ortho = np.cross(axis, ref)
+    back = np.arctan2(rel @ ortho, rel @ ref) - best.q[idx]  # each sample's angle at q = 0
+    back = np.angle(np.exp(1j * back))
+    phi = float(np.median(back))
+    return np.cos(phi) * ref + np.sin(phi) * ortho
 
 
 def build_model(

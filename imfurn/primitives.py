@@ -203,15 +203,20 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
     ang = _arc_angles(P, centre, up, i0)
     k = max(1, min(3, int(inl.sum()) // 5))
     sign = 1.0 if np.median(ang[inl][-k:]) >= 0 else -1.0
+    door_angles = None
     if track.orientations is not None:
         better = _hinge_from_turning(P, track.orientations, inl, up, sign * ang, i0)
         if better is not None and min_radius <= better[1] <= max_radius:
-            centre, radius = better
+            centre, radius, door_angles = better
             residuals = _circle_residuals(P, centre, radius, up)
             ang = _arc_angles(P, centre, up, i0)
     rel = P - centre
     rel -= np.outer(rel @ up, up)
     q = sign * ang
+    if door_angles is not None:
+        # the door angles fitted from positions and turning together, where they were fitted
+        idx = np.flatnonzero(inl)
+        q[idx] = door_angles - door_angles[0]
     axis = sign * up
     params: dict[str, float | str] = {"swept_deg": float(np.degrees(np.ptp(q[inl])))}
     approach = track.approach
@@ -267,8 +272,9 @@ def _hinge_from_turning(
     up: np.ndarray,
     q_arc: np.ndarray,
     i0: int,
-) -> tuple[np.ndarray, float] | None:
-    """The hinge from the hand's positions AND its turning: ``(centre, radius)`` or None.
+) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """The hinge from the hand's positions AND its turning: ``(centre, radius, door angles of
+    the inliers, opening sense)`` or None.
 
     A hand that holds a door's knob turns with the door, so its yaw gives the door angle of
     every sample directly; with the angles known, ``p_i = c + Rot(up, ψ_i) w`` is linear in
@@ -301,10 +307,10 @@ def _hinge_from_turning(
     theta, var_pos, var_yaw = _fused_angles(uv, sol, sign, turned)
     sol = _hinge_for_angles(uv, sign * theta)
     theta, var_pos, var_yaw = _fused_angles(uv, sol, sign, turned)
-    sol = _hinge_ml(uv, turned, sign, sol, theta, var_pos, var_yaw)
+    x = _hinge_ml(uv, turned, sign, sol, theta, var_pos, var_yaw)
     height = float(np.mean(P[idx] @ up))
-    centre = sol[0] * x0 + sol[1] * y0 + height * up
-    return centre, float(np.hypot(sol[2], sol[3]))
+    centre = x[0] * x0 + x[1] * y0 + height * up
+    return centre, float(np.hypot(x[2], x[3])), x[4:]
 
 
 #: Gauss–Newton steps of the joint fit of positions and yaw in :func:`_hinge_ml`.
@@ -359,8 +365,9 @@ def _hinge_ml(
     var_pos: float,
     var_yaw: float,
 ) -> np.ndarray:
-    """The hinge and lever ``(cx, cy, wx, wy)`` that best explain the positions ``uv`` and the
-    yaw-measured door angles ``turned`` together (errors in both): Gauss–Newton over the hinge,
+    """The hinge, lever and door angles ``(cx, cy, wx, wy, θ_1, …)`` that best explain the
+    positions ``uv`` and the yaw-measured door angles ``turned`` together (errors in both,
+    angles in the opening sense): Gauss–Newton over the hinge,
     the lever and every sample's door angle ``θ_i``, with residuals
     ``(p_i − c − Rot(±θ_i) w) / σ_pos`` and ``(θ_i − turned_i − δ) / σ_yaw``.  The yaw offset
     ``δ`` of the grip is the lever's direction, so it is held at its starting value."""
@@ -385,7 +392,7 @@ def _hinge_ml(
         x = x + step
         if np.abs(step[:4]).max() < 1e-6:
             break
-    return x[:4]
+    return x
 
 
 def half_normal_log_prior(angle_deg: float, sigma_deg: float, confidence: float) -> float:

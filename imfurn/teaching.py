@@ -18,6 +18,7 @@ from imfurn.fitting import (
     ScoredFit,
     Track,
     effective_fraction,
+    grip,
     inlier_threshold,
     score_fit,
     select,
@@ -212,6 +213,16 @@ def _analyse(
     scored, track, a_src = final.scored, final.track, final.approach_source
     phases = phases_from_handle(P, final.start, final.stop)
     best = select(scored)
+    if a_src == "orientations":
+        # the approach from the grip over the whole handling phase (the hand's rotations
+        # carried back to the closed board by the selected kind's motion), not from the first
+        # samples alone: a better normal for the kinds' priors and the furniture frame
+        v = _grip_approach(reg, best, track)
+        if v is not None and track.approach is not None and v @ track.approach < 1.0 - 1e-10:
+            scored, track = _fit_span(
+                reg, kinds, P, final.start, final.stop, u, v, a_src, seed, times=T, orientations=R
+            )
+            best = select(scored)
     return TrackAnalysis(best.articulation, scored, phases, a_src, track)
 
 
@@ -282,6 +293,21 @@ def _fit_span(
 
 #: Samples per kind at which the board's rotation is asked of the plugin to score the turning.
 TURN_SAMPLES = 12
+
+
+def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarray | None:
+    """The approach (unit, horizontal) as the hand's z axis in its grip on the closed board
+    (:func:`~imfurn.fitting.grip`), over the inliers of ``best``; None if too few."""
+    if track.orientations is None or best.q is None:
+        return None
+    idx = np.flatnonzero(best.inliers)
+    if len(idx) < 3:
+        return None
+    D = np.array([reg.board_motion(best.articulation, float(best.q[i]))[:3, :3] for i in idx])
+    z = grip(track.orientations[idx], D)[0].as_matrix()[:, 2]
+    up = track.up
+    h = z - (z @ up) * up
+    return h / np.linalg.norm(h) if np.linalg.norm(h) > 0.3 else None
 
 
 def _turn_log_likelihoods(

@@ -356,3 +356,24 @@ def test_a_track_of_the_handling_alone_keeps_its_slow_end():
     an = imfurn.analyse_track(P, approach=(1.0, 0.0, 0.0))
     assert an.articulation.kind == "drawer"
     assert an.phases.handle[1] >= len(P) - 2
+
+
+def test_the_approach_comes_from_the_grip_over_the_whole_handling_phase():
+    """With noisy hand orientations, the approach (the furniture frame's normal) is the hand's
+    z axis averaged over the grip on the whole handling phase, not over its first samples."""
+    from imfurn.geometry import matrix_to_quat, quat_to_matrix
+    from imfurn.synthetic import _hand_rotation
+
+    into = np.array([1.0, 0.0, 0.0])
+    err_grip, err_first = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        P, _ = _short_pull(180.0, n=40, noise=0.003, seed=seed)
+        noise = rng.normal(0.0, np.radians(1.5), (40, 3)) @ np.eye(3, 4) + [0.0, 0.0, 0.0, 1.0]
+        R = quat_to_matrix(noise) @ _hand_rotation(into)
+        an = imfurn.analyse_track(P, orientations=matrix_to_quat(R))
+        assert an.approach_source == "orientations"
+        err_grip.append(np.degrees(axis_angle_to(an.track.approach, into)))
+        first = R[:3, :, 2].mean(axis=0)
+        err_first.append(np.degrees(axis_angle_to(first - first[2] * np.array([0, 0, 1.0]), into)))
+    assert np.median(err_grip) < 0.6 * np.median(err_first)
