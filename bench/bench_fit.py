@@ -6,6 +6,9 @@ imfurn.synthetic.  Seeded: the same command prints the same table.
 
     python bench/bench_fit.py [--n 100] [--seed 0]
 
+Times are the process CPU time of one thread (BLAS limited to one), so that a shared machine
+inflates them little; the wall time of the 300-sample fits is printed beside.
+
 Modes: how much the fitter is told besides positions.
   orientations   hand orientations too (what forward kinematics gives a teaching session)
   approach       the approach direction given
@@ -16,14 +19,20 @@ Modes: how much the fitter is told besides positions.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
-import numpy as np
+# one core: the figures are what fitting costs a single thread
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import imfurn
-from imfurn.errors import NoKindFits
-from imfurn.geometry import axis_angle_to
-from imfurn.synthetic import synthetic_track
+import numpy as np  # noqa: E402
+
+import imfurn  # noqa: E402
+from imfurn.errors import NoKindFits  # noqa: E402
+from imfurn.geometry import axis_angle_to  # noqa: E402
+from imfurn.synthetic import synthetic_track  # noqa: E402
 
 KINDS = ("drawer", "sliding_door", "rotating_door")
 MODES = ("orientations", "approach", "gripper", "positions")
@@ -41,13 +50,13 @@ def run(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
             kw["approach"] = st.approach
         if mode == "gripper":
             kw["gripper"] = st.gripper
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         try:
             an = imfurn.analyse_track(st.positions, **kw)
         except NoKindFits:
-            times.append(time.perf_counter() - t0)
+            times.append(time.process_time() - t0)
             continue
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
         a, t = an.articulation, st.truth
         if a.kind != kind:
             continue
@@ -84,7 +93,7 @@ def main() -> None:
     print(f"{args.n} synthetic tracks per kind and mode, seed {args.seed}\n")
     print(
         "| mode | kind | right kind % | line dir. err. median (°) | hinge err. median (mm) "
-        "| radius err. median (mm) | handling bounds ±1 sample % | time median (ms) |"
+        "| radius err. median (mm) | handling bounds ±1 sample % | CPU time median (ms) |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for mode in MODES:
@@ -97,21 +106,25 @@ def main() -> None:
 
     # the speed figure of the issue: fitting 300 samples of a handling phase
     rng = np.random.default_rng(args.seed)
-    print("\n| track | samples | fit time median (ms) | p90 (ms) |\n|---|---|---|---|")
+    print(
+        "\n| track | samples | CPU time median (ms) | CPU p90 (ms) | wall median (ms) |"
+        "\n|---|---|---|---|---|"
+    )
     for kind, free in (("drawer", False), ("rotating_door", False), ("rotating_door", True)):
         st = synthetic_track(
             kind, rng, period=0.3 * (40 if not free else 60) / 300, free_motion=free
         )
         P = st.positions[:300]
-        ts = []
+        ts, cpu = [], []
         for _ in range(30):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             imfurn.fit_track(P)
             ts.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         label = f"{kind} {'teaching session' if free else 'handling only'}"
         print(
-            f"| {label} | {len(P)} | {np.median(ts) * 1000:.1f} | "
-            f"{np.percentile(ts, 90) * 1000:.1f} |"
+            f"| {label} | {len(P)} | {np.median(cpu) * 1000:.1f} | "
+            f"{np.percentile(cpu, 90) * 1000:.1f} | {np.median(ts) * 1000:.1f} |"
         )
 
 
