@@ -118,6 +118,11 @@ def axis_angle_to(a: np.ndarray, b: np.ndarray) -> float:
 # ----------------------------------------------------------------------------- noise
 
 
+#: Savitzky–Golay smoothing weights, five samples, quadratic: the centre of the least-squares
+#: parabola through a five-sample window.
+_SAVGOL_5_2 = savgol_coeffs(5, 2)
+
+
 def local_noise(points: np.ndarray) -> float:
     """Robust estimate of the per-axis position noise σ (m) of a densely sampled smooth track.
 
@@ -130,7 +135,7 @@ def local_noise(points: np.ndarray) -> float:
     if len(p) < 5:
         return 0.0
     # interior samples only: each against the quadratic through its five-sample window
-    c = savgol_coeffs(5, 2)
+    c = _SAVGOL_5_2
     e = p[2:-2] - sum(c[k] * p[k : len(p) - 4 + k] for k in range(5))
     q25 = np.percentile(np.abs(e - np.median(e, axis=0)), 25, axis=0)
     return float(np.sqrt(np.mean((q25 / 0.3186) ** 2) / (1.0 - 17.0 / 35.0)))
@@ -334,9 +339,10 @@ def fit_circle(
         ok = np.isfinite(radii) & (radii >= lo) & (radii <= hi)
         if ok.any():
             centres, radii = centres[ok], radii[ok]
-            radial = np.abs(
-                np.linalg.norm(uv[None, :, :] - centres[:, None, :], axis=2) - radii[:, None]
-            )
+            # |uv - c|² by matrix products, not a (hypotheses × points × 2) array
+            sq = (uv * uv).sum(axis=1)[None, :] - 2.0 * (centres @ uv.T)
+            sq += (centres * centres).sum(axis=1)[:, None]
+            radial = np.abs(np.sqrt(np.maximum(sq, 0.0)) - radii[:, None])
             cost = np.minimum(radial, threshold) ** 2
             best = int(np.argmin(cost.sum(axis=1)))
             inl = radial[best] < threshold
@@ -381,18 +387,19 @@ def _circle_lsq(
         c0, r0 = init
     lo, hi = bounds
 
-    def f(x: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(uv - x[:2], axis=1) - x[2]
+    J = np.empty((len(uv), 3))
+    J[:, 2] = -1.0
 
-    def jac(x: np.ndarray) -> np.ndarray:
+    def fj(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = uv - x[:2]
-        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-        return np.column_stack([-d / rho[:, None], -np.ones(len(uv))])
+        rho = np.sqrt(np.einsum("ij,ij->i", d, d))
+        J[:, :2] = -d / np.maximum(rho, 1e-12)[:, None]
+        return rho - x[2], J.copy()
 
     if lo < r0 < hi and len(uv) >= 3:
         # a nearly straight arc runs off toward an unbounded radius: stop once it leaves the
         # bounds well, and fit the centre at the bound instead
-        x = _levenberg_marquardt(f, jac, np.r_[c0, r0], leave=lambda x: x[2] > 1.5 * hi)
+        x = _levenberg_marquardt(fj, np.r_[c0, r0], leave=lambda x: x[2] > 1.5 * hi)
         if lo <= x[2] <= hi:
             return x[:2], float(x[2])
         r0 = float(x[2])
@@ -404,51 +411,46 @@ def _circle_lsq(
     n = float(np.linalg.norm(away))
     c0 = mid + (away / n if n > 1e-12 else np.array([1.0, 0.0])) * r_fix
 
-    def f2(c: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(uv - c, axis=1) - r_fix
-
-    def jac2(c: np.ndarray) -> np.ndarray:
+    def fj2(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = uv - c
-        return -d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
+        rho = np.sqrt(np.einsum("ij,ij->i", d, d))
+        return rho - r_fix, -d / np.maximum(rho, 1e-12)[:, None]
 
-    c = _levenberg_marquardt(f2, jac2, c0) if len(uv) >= 2 else c0
+    c = _levenberg_marquardt(fj2, c0) if len(uv) >= 2 else c0
     return c, r_fix
 
 
 def _levenberg_marquardt(
-    f: Callable[[np.ndarray], np.ndarray],
-    jac: Callable[[np.ndarray], np.ndarray],
+    fj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     x0: np.ndarray,
     iterations: int = 30,
     tol: float = 1e-7,
     leave: Callable[[np.ndarray], bool] | None = None,
 ) -> np.ndarray:
     """Minimise ``|f(x)|²`` for a problem of two or three parameters (a circle's centre and
-    radius) from a good start.  A dozen lines of numpy instead of :func:`scipy.optimize.
-    least_squares`, whose set-up costs more than the whole solve at this size and is called
-    hundreds of times per track.  ``leave(x)`` ends it early (the solution left its domain)."""
+    radius) from a good start; ``fj(x)`` returns the residuals and their Jacobian.  A dozen
+    lines of numpy instead of :func:`scipy.optimize.least_squares`, whose set-up costs more
+    than the whole solve at this size and is called hundreds of times per track.  ``leave(x)``
+    ends it early (the solution left its domain)."""
     x = np.asarray(x0, dtype=np.float64).copy()
-    r = f(x)
+    r, J = fj(x)
     cost = float(r @ r)
     lam = 1e-3
     for _ in range(iterations):
-        J = jac(x)
         A = J.T @ J
         g = J.T @ r
+        damped = A + lam * np.diag(np.diag(A) + 1e-12)
         try:
-            step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -g)
+            step = np.linalg.solve(damped, -g)
         except np.linalg.LinAlgError:  # degenerate points (all in one place)
             break
         x_new = x + step
-        r_new = f(x_new)
+        r_new, J_new = fj(x_new)
         cost_new = float(r_new @ r_new)
         if cost_new < cost:
-            x, r, lam = x_new, r_new, lam * 0.3
-            if leave is not None and leave(x):
-                break
             done = cost - cost_new < tol * max(cost, 1e-12) or np.abs(step).max() < 1e-8
-            cost = cost_new
-            if done:
+            x, r, J, cost, lam = x_new, r_new, J_new, cost_new, lam * 0.3
+            if done or (leave is not None and leave(x)):
                 break
         else:
             lam *= 10.0
