@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from imfurn.errors import NoKindFits
 from imfurn.models import Articulation
@@ -148,23 +147,37 @@ def log_likelihood(residuals: np.ndarray, sigma: float, extent: float) -> float:
     return float(np.sum(np.log(gauss + uniform)))
 
 
-def grip(R: np.ndarray, D: np.ndarray) -> tuple[Rotation, np.ndarray]:
+def grip(R: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The hand's fixed grip on the board, ``X`` with ``R_i ≈ D_i X`` for the hand's rotations
     ``R`` (N, 3, 3) and the board's ``D`` (N, 3, 3) (track frame), and the angles (rad) by which
     each sample departs from it.
 
-    ``X`` is the rotation mean of ``D_i^T R_i``, taken again over the samples within three
+    ``X`` (3, 3) is the chordal mean of ``D_i^T R_i``, taken again over the samples within three
     median residuals so that a slip does not bias it; with the board closed (``D = I``) it is
     the hand's rotation at the grasp.
     """
-    G = Rotation.from_matrix(np.einsum("nji,njk->nik", D, R))
-    X = G.mean()
-    angles = (X.inv() * G).magnitude()
+    G = np.einsum("nji,njk->nik", D, R)
+    X = _mean_rotation(G)
+    angles = _angles_from(X, G)
     keep = angles <= 3.0 * max(float(np.median(angles)), 1e-6)
     if 3 <= keep.sum() < len(angles):
-        X = G[keep].mean()
-        angles = (X.inv() * G).magnitude()
+        X = _mean_rotation(G[keep])
+        angles = _angles_from(X, G)
     return X, angles
+
+
+def _mean_rotation(G: np.ndarray) -> np.ndarray:
+    """The chordal mean of rotation matrices (N, 3, 3): the rotation nearest their sum."""
+    U, _, Vt = np.linalg.svd(G.sum(axis=0))
+    if np.linalg.det(U @ Vt) < 0:
+        U[:, -1] = -U[:, -1]
+    return U @ Vt
+
+
+def _angles_from(X: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """Rotation angles (rad) of ``X^T G_i``, from the trace."""
+    cos = (np.einsum("ij,nij->n", X, G) - 1.0) / 2.0
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def turn_residuals(R: np.ndarray, D: np.ndarray) -> np.ndarray:

@@ -303,8 +303,9 @@ def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarr
     idx = np.flatnonzero(best.inliers)
     if len(idx) < 3:
         return None
+    idx = idx[np.linspace(0, len(idx) - 1, min(2 * TURN_SAMPLES, len(idx))).round().astype(int)]
     D = np.array([reg.board_motion(best.articulation, float(best.q[i]))[:3, :3] for i in idx])
-    z = grip(track.orientations[idx], D)[0].as_matrix()[:, 2]
+    z = grip(track.orientations[idx], D)[0][:, 2]
     up = track.up
     h = z - (z @ up) * up
     return h / np.linalg.norm(h) if np.linalg.norm(h) > 0.3 else None
