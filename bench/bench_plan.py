@@ -12,7 +12,8 @@ measures the planner, not the modelling.  Every plan is played in the simulated 
                                [--timing-reps 5] [--exact-reps 1]
 
 Methods compared on the same scenes (opening stage only, no approach / store):
-  planner   eq. (1): J+ dx + lambda (I - J+ J)(m + K r), initial pose chosen by C
+  planner   eq. (1): J+ dx + lambda (I - J+ J)(m + K r + g), initial pose chosen by C and
+            its predicted carried motion, g the pull towards the carried base pose
   pinv      plain damped pseudo-inverse J+ dx from the same initial pose (no null-space terms)
   pinv_front  the same from a base pose straight in front of the grasp (no C anywhere)
   taught    the instructed hand trajectory followed by J+ dx from the pose straight in front
@@ -25,17 +26,24 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
+# one core: the planner's matrices are small, BLAS threads would only add overhead and make
+# the process CPU time count more than one core
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-from imfurn.errors import ImfurnError
-from imfurn.planning import Planner, PlannerConfig
-from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
-from imfurn.sim.execute import (
+import numpy as np  # noqa: E402
+
+from imfurn.errors import ImfurnError  # noqa: E402
+from imfurn.planning import Planner, PlannerConfig  # noqa: E402
+from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec  # noqa: E402
+from imfurn.sim.execute import (  # noqa: E402
     RobotCollisionModel,
     execute,
     opening_required,
@@ -203,38 +211,53 @@ def run_sessions(robot: MobileManipulator, m: int, col: RobotCollisionModel) -> 
 
 
 def timing(robot: MobileManipulator, reps: int, exact_reps: int, seed: int) -> list[tuple]:
-    """Time of the eq. (1) loop over a 50-step opening (fast and exact C), per kind."""
-    rows = []
+    """Time of the eq. (1) loop over a 50-step opening (fast and exact C) and of the whole
+    plan, per kind: the median process CPU time of repeated runs (one core; other jobs on the
+    machine do not inflate it as they do the wall time).  The repetitions go round the kinds
+    in turn, so a slow spell of the machine hits every kind alike instead of one kind's
+    whole sample."""
+    jobs: list[tuple[str, str, object]] = []  # (kind, what, callable)
     for ki, kind in enumerate(KINDS):
         sc = random_scene(kind, np.random.default_rng([seed, ki, 0]), robot)
-        res = []
-        for mode, n_rep in (("fast", reps), ("exact", exact_reps)):
+        base = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False))
+        plan0 = base.plan(sc.model, sc.T_world_furniture, sc.q0)
+        for mode in ("fast", "exact"):
+            if plan0.q_init is None:
+                continue
             pl = Planner(
                 robot,
                 sc.world_map,
                 PlannerConfig(c_mode=mode, approach=False, store=False, n_steps=50),
             )
-            base = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False))
-            plan0 = base.plan(sc.model, sc.T_world_furniture, sc.q0)
-            if plan0.q_init is None:
-                res.append(math.nan)
-                continue
             task = pl.task(sc.model, sc.T_world_furniture)
             op = np.linspace(0.0, sc.model.articulation.q_range[1], 51)
-            tg, quads, obs = task.hand_targets(op), task.board_quads(op), pl._obstacles(task)
-            ts = []
-            for _ in range(n_rep):
-                t = time.perf_counter()
-                pl.track(np.asarray(plan0.q_init), tg, op, obs, quads)
-                ts.append(time.perf_counter() - t)
-            res.append(statistics.median(ts))
-        t_full = []
-        for _ in range(max(1, reps)):
-            t = time.perf_counter()
-            Planner(robot, sc.world_map).plan(sc.model, sc.T_world_furniture, sc.q0)
-            t_full.append(time.perf_counter() - t)
-        rows.append((kind, res[0], res[1], statistics.median(t_full)))
-    return rows
+            args = (
+                np.asarray(plan0.q_init),
+                task.hand_targets(op),
+                op,
+                pl._obstacles(task),
+                task.board_quads(op),
+            )
+            jobs.append((kind, mode, lambda pl=pl, args=args: pl.track(*args)))
+        jobs.append(
+            (kind, "plan", lambda sc=sc: Planner(robot, sc.world_map).plan(
+                sc.model, sc.T_world_furniture, sc.q0))
+        )
+    times: dict[tuple[str, str], list[float]] = {(k, w): [] for k, w, _ in jobs}
+    n_rep = {"fast": reps, "exact": exact_reps, "plan": max(1, reps)}
+    for rep in range(max(n_rep.values())):
+        for kind, what, fn in jobs:
+            if rep >= n_rep[what]:
+                continue
+            t = time.process_time()
+            fn()  # type: ignore[operator]
+            times[(kind, what)].append(time.process_time() - t)
+
+    def med(kind: str, what: str) -> float:
+        v = times.get((kind, what), [])
+        return statistics.median(v) if v else math.nan
+
+    return [(k, med(k, "fast"), med(k, "exact"), med(k, "plan")) for k in KINDS]
 
 
 def _pct(a: int, n: int) -> str:

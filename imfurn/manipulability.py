@@ -191,6 +191,7 @@ class Manipulability:
         n_e = sig.size
         # symmetric sigma points +-sqrt(n) sigma_i e_i: |A G s| is even, so one side suffices
         self._sigma_pts = math.sqrt(n_e) * np.diag(sig)  # (9, 9), row i = point i
+        self._G0 = error_twists(np.zeros(3), self._sigma_pts)  # (9, 6), hand at the origin
         self._samples = self.error.samples()
         m = robot.model
         idx = np.array([m.joints[m.getJointId(n)].idx_q for n in robot.arm_joint_names])
@@ -207,6 +208,14 @@ class Manipulability:
             )
         else:
             self.motions = np.zeros((1, 0))
+        # the moved base frames of the trials (row k-1 for trial k): cos, sin, xy, turn
+        Bs = np.array([self._motion_pose(mo) for mo in self.motions[1:]]).reshape(-1, 4, 4)
+        self._trial_frames = (
+            Bs[:, 0, 0].copy(),
+            Bs[:, 1, 0].copy(),
+            Bs[:, :2, 3].copy(),
+            np.arctan2(Bs[:, 1, 0], Bs[:, 0, 0]),
+        )
 
     # -- C of arm postures -------------------------------------------------------------------
 
@@ -258,7 +267,11 @@ class Manipulability:
         w = self._limit_weights(th)  # (K, n)
         Jw = J / w[:, None, :]  # J W^-1/2
         A = _damped_pinv(Jw, self.damping) / w[:, :, None]  # W^-1/2 (J W^-1/2)^+ : (K, n, 6)
-        G = error_twists_batch(P, self._sigma_pts)  # (K, 9, 6)
+        # error twists of the sigma points (error_twists_batch): only the heading error's
+        # point depends on the hand position
+        G = np.broadcast_to(self._G0, (K, *self._G0.shape)).copy()  # (K, 9, 6)
+        G[:, 2, 0] += self._sigma_pts[2, 2] * P[:, 1]
+        G[:, 2, 1] -= self._sigma_pts[2, 2] * P[:, 0]
         dth = A @ np.swapaxes(G, 1, 2)  # (K, n, 9)
         res = np.swapaxes(G, 1, 2) - J @ dth  # (K, 6, 9)
         motion = np.sqrt(np.einsum("kij,kij->kj", dth, dth))
@@ -300,41 +313,30 @@ class Manipulability:
         if r.base == "none":
             raise RobotError(f"{r.name}: a fixed-base robot has no platform motions to try")
         th = np.asarray(theta, dtype=np.float64)
-        T = r.hand_pose_base(th)
-        p = T[:3, 3]
         K = self.motions.shape[0]
         thetas = np.empty((K, r.n_arm))
         thetas[0] = th
         if self.mode == "fast":
             J0, p = self._jac_pos(th)
             A = _damped_pinv(J0, self.damping)
-            Bs = [self._motion_pose(self.motions[k]) for k in range(1, K)]
+            # hand position seen from each moved base (T_base_newbase precomputed)
+            c, s, t, dphi = self._trial_frames
+            dx, dy = p[0] - t[:, 0], p[1] - t[:, 1]
             tws = np.zeros((K - 1, 6))
-            for i, B in enumerate(Bs):
-                c, s = B[0, 0], B[1, 0]
-                dx, dy = p[0] - B[0, 3], p[1] - B[1, 3]
-                tws[i, 0] = c * dx + s * dy - p[0]
-                tws[i, 1] = -s * dx + c * dy - p[1]
-                tws[i, 5] = -math.atan2(s, c)
-            thetas[1:] = np.clip(th + tws @ A.T, r.lower, r.upper)
+            tws[:, 0] = c * dx + s * dy - p[0]
+            tws[:, 1] = -s * dx + c * dy - p[1]
+            tws[:, 5] = -dphi
+            thetas[1:] = np.minimum(np.maximum(th + tws @ A.T, r.lower), r.upper)
             costs = self._fast(thetas)
             return TrialResult(self.motions.copy(), costs, thetas, int(np.argmin(costs)))
-        for k in range(1, K):
-            B = self._motion_pose(self.motions[k])
-            if self.mode == "fast":
-                # hand pose seen from the moved base: p' = R^T (p - t), turned by -dphi
-                c, s = B[0, 0], B[1, 0]
-                dx, dy = p[0] - B[0, 3], p[1] - B[1, 3]
-                pn = np.array([c * dx + s * dy, -s * dx + c * dy, p[2]])
-                dphi = math.atan2(s, c)
-                tw = np.array([*(pn - p), 0.0, 0.0, -dphi])
-                thetas[k] = np.clip(th + A @ tw, r.lower, r.upper)
-            else:
-                Bi = np.linalg.inv(B)
-                qk, _, _ = r.ik(
-                    Bi @ T, np.concatenate(([0.0, 0.0, 0.0], th)), max_iter=self.ik_iters, tol=1e-6
-                )
-                thetas[k] = qk[3:]
+        T = r.hand_pose_base(th)
+        p = T[:3, 3]
+        for k in range(1, K):  # exact: IK of the hand's pose seen from the moved base
+            Bi = np.linalg.inv(self._motion_pose(self.motions[k]))
+            qk, _, _ = r.ik(
+                Bi @ T, np.concatenate(([0.0, 0.0, 0.0], th)), max_iter=self.ik_iters, tol=1e-6
+            )
+            thetas[k] = qk[3:]
         costs = self.costs(thetas)
         return TrialResult(self.motions.copy(), costs, thetas, int(np.argmin(costs)))
 

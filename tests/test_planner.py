@@ -100,9 +100,10 @@ def test_base_motion_obeys_the_diff_drive_constraint(
 def test_null_space_terms_lower_c_and_keep_clearance(
     robot: MobileManipulator, scenes: dict
 ) -> None:
-    """m lowers C compared with the same loop without it; r keeps the clearance the plain
-    pseudo-inverse loses (same initial pose for all)."""
-    C_full, C_no_m, clear_pinv = [], [], []
+    """m never raises C; m and the carried-pose pull together lower it compared with the
+    same loop without either; r keeps the clearance the plain pseudo-inverse loses (same
+    initial pose for all)."""
+    C_full, C_no_m, C_neither, clear_pinv = [], [], [], []
     for sc in scenes.values():
         base = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False))
         full = base.plan(sc.model, sc.T_world_furniture, sc.q0)
@@ -110,6 +111,10 @@ def test_null_space_terms_lower_c_and_keep_clearance(
         no_m = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
                                                           use_m=False))
         p2 = no_m.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
+        neither = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
+                                                             use_m=False, carry_gain=0.0))
+        p4 = neither.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
+        C_neither.append(p4.mean_manipulability)
         pinv = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
                                                           null_space=False))
         p3 = pinv.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
@@ -118,9 +123,9 @@ def test_null_space_terms_lower_c_and_keep_clearance(
         clear_pinv.append(min(p3.clearance))
         assert min(full.clearance) >= 0.03
         assert p3.max_hand_error < 2e-3  # the plain pseudo-inverse tracks the hand too
-    # m never makes C worse and lowers it on average
+    # m never makes C worse; with the carried-pose pull it lowers C on average
     assert np.all(np.asarray(C_full) <= np.asarray(C_no_m) + 2e-3), (C_full, C_no_m)
-    assert np.mean(C_full) < 0.97 * np.mean(C_no_m), (C_full, C_no_m)
+    assert np.mean(C_full) < 0.97 * np.mean(C_neither), (C_full, C_neither)
     assert min(clear_pinv) < 0.03  # without r the moving board reaches the platform
 
 
@@ -213,3 +218,67 @@ def test_empty_map_default(robot: MobileManipulator, scenes: dict) -> None:
         sc.model, sc.T_world_furniture, sc.q0
     )
     assert plan.success, plan.reason
+
+
+def test_footprints_match_convex_signed_distance() -> None:
+    """The loop's precomputed footprint query gives the nearest footprint's signed distance
+    and gradient of :func:`convex_signed_distance`."""
+    from imfurn.planning.planner import _Footprints
+
+    rng = np.random.default_rng(3)
+    rect = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.2], [0.0, 0.2]])
+    for _ in range(50):
+        L = int(rng.integers(1, 8))
+        th = rng.uniform(-math.pi, math.pi, L)
+        R = np.stack([np.stack([np.cos(th), -np.sin(th)], -1),
+                      np.stack([np.sin(th), np.cos(th)], -1)], -2)
+        Q = np.einsum("lij,kj->lki", R, rect) * rng.uniform(0.2, 1.0, (L, 1, 1))
+        Q += rng.normal(size=(L, 1, 2))
+        if rng.uniform() < 0.5:
+            Q = Q[:, ::-1]  # either orientation
+        p = rng.normal(size=2)
+        d, g = convex_signed_distance(np.broadcast_to(p, (L, 2)), Q)
+        i = int(np.argmin(d))
+        d2, g2 = _Footprints(Q).nearest(p)
+        assert d2 == pytest.approx(d[i], abs=1e-12)
+        np.testing.assert_allclose(g2, g[i], atol=1e-12)
+
+
+def test_carry_prediction_slip_and_clearance(robot: MobileManipulator, scenes: dict) -> None:
+    """A base facing a drawer drives straight back with it (no sideways slip); one turned
+    across the pull would have to slip by the whole travel; the carried base keeps its
+    clearance to the pulled-out drawer."""
+    sc = scenes["drawer"]
+    pl = Planner(robot, sc.world_map)
+    task = pl.task(sc.model, sc.T_world_furniture)
+    s_end = sc.model.articulation.q_range[1]
+    op = np.linspace(0.0, s_end, 21)
+    path, quads = task.hand_targets(op), task.board_quads(op)
+    n = task.T_world_furniture[:2, 0]
+    g = path[0][:2, 3]
+    p = g + 0.6 * n
+    facing = math.atan2(-n[1], -n[0])
+    bases = np.array([[*p, facing], [*p, facing + math.pi / 2]])
+    clear, slip = pl.carry_prediction(bases, path, pl._obstacles(task), quads)
+    travel = float(np.linalg.norm(path[-1][:2, 3] - path[0][:2, 3]))
+    assert slip[0] < 1e-6
+    assert slip[1] == pytest.approx(travel, rel=1e-3)
+    c0 = float(pl.clearance(pl._obstacles(task), np.r_[bases[0], robot.neutral_arm()][None],
+                            quads[:1])[0])
+    assert clear[0] <= c0 + 1e-9 and clear[0] > 0.0
+
+
+def test_carried_pose_term_holds_the_door_posture(robot: MobileManipulator,
+                                                   scenes: dict) -> None:
+    """g pulls the base along with the door: the arm's posture (and so C) drifts less than
+    without it, from the same initial pose."""
+    sc = scenes["rotating_door"]
+    cfg = PlannerConfig(approach=False, store=False)
+    full = Planner(robot, sc.world_map, cfg).plan(sc.model, sc.T_world_furniture, sc.q0)
+    assert full.success, full.reason
+    off = Planner(robot, sc.world_map, cfg.model_copy(update={"carry_gain": 0.0})).plan(
+        sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init
+    )
+    drift = [float(np.max(np.linalg.norm(np.asarray(p.poses)[:, 3:] - np.asarray(p.q_init)[3:],
+                                         axis=1))) for p in (full, off)]
+    assert drift[0] < drift[1], drift

@@ -8,7 +8,7 @@ model's kind (the plugin's ``D(q)``), so the hand stays on the knob at every joi
 
 and steps the robot's inputs by equation (1) of the paper with the primary task made explicit::
 
-    u = J^+ dx + lambda (I - J^+ J) {m(x_G, x_h) + K r(x_G, map) + l(theta)}
+    u = J^+ dx + lambda (I - J^+ J) {m(x_G, x_h) + K r(x_G, map) + g + l(theta)}
 
 ``J = J_full(q) S(phi)`` is the whole-body Jacobian under the base constraint (eq. 2, world
 axes; for a differential drive ``u = (v, omega, theta_dot)``), ``J^+`` its damped
@@ -16,7 +16,10 @@ least-squares inverse (damping grows only near singularities), ``dx`` the hand p
 (position and rotation vector, world axes), ``m`` the platform term of the error-recovery
 manipulability (eq. 3, 4 -- :mod:`imfurn.manipulability`), ``r`` the repulsion of the
 platform from obstacles in the map and from the front board at its current opening (eq. 5,
-Fig. 8) and ``l`` a joint-limit avoidance gradient.  Inputs are integrated with the exact
+Fig. 8), ``g`` a pull of the platform towards its *carried* pose -- the initial handling
+pose kept fixed relative to the hand as the hand follows the board, which holds the arm's
+posture (and so ``C``) and keeps the base's clearance to the moving board -- and ``l`` a
+joint-limit avoidance gradient.  Inputs are integrated with the exact
 differential-drive arc (:meth:`~imfurn.robot.MobileManipulator.integrate`); joints are clamped
 and joints pressed against a limit drop out of the step.  Each opening step runs sub-iterations
 (the null-space terms in the first only) until the hand is within ``tol_pos`` of its target.
@@ -28,15 +31,20 @@ a platform-only vector (:meth:`Planner._solve`).  Before anything else the board
 checked against the map: an opening the board cannot make is a failed plan.
 
 Around the opening: the **initial handling pose** is chosen by ``C`` over candidate base poses
-on a ring around the grasp that reach it (IK) with clearance; the eq. (1) loop is rolled out
+on a ring around the grasp that reach it (IK) with clearance, with the whole opening in mind:
+each candidate's carried motion is predicted (:meth:`Planner.carry_prediction`) and a base
+the board or an obstacle would meet on the way, or a differential drive that would have to
+slip sideways to keep up, is penalised; the eq. (1) loop is rolled out
 from the best candidates in turn (``max_rollouts``) and, when all of them lose the clearance or
 the handle, once more from the best few with the moving board repelling from farther and
 further ahead (``fallback_*``).  The **approach** drives the base from the start state along a
 collision-free path (straight, else Dijkstra on the map's grid) to a point behind the handling
-pose, unfolds the arm to a pre-grasp there, drives straight in and moves the hand in to the
-grasp; **store** releases the handle, folds the arm, drives to a base pose that reaches a place
-point inside the opening (:meth:`TaskGeometry.place_targets`), unfolds to a pre-place pose and
-goes in.  Headings stay continuous across the streams (no 2 pi jumps).
+pose, unfolds the arm there, drives straight in with the hand moving in along its approach
+axis to a pre-grasp and moves the hand in to the grasp; **store** releases the handle, folds
+the arm, drives to a base pose that reaches a place point inside the opening
+(:meth:`TaskGeometry.place_targets`; the base pose from a whole-body solution or a ring around
+the point), unfolds to a pre-place pose and goes in.  Headings stay continuous across the
+streams (no 2 pi jumps).
 
 Frames: ``world`` (planar, z up, floor z = 0), ``furniture`` (the IM-model's frame: origin at
 the grasp with the furniture closed, x the board's outward normal, z up), ``base`` and
@@ -127,6 +135,14 @@ class PlannerConfig(BaseModel):
     singular_eps: float = Field(0.04, gt=0, description="sigma_min below which damping acts")
     limit_buffer: float = Field(0.25, ge=0, description="joint-limit avoidance zone (rad)")
     limit_gain: float = Field(0.05, ge=0, description="avoidance step at a limit (rad/step)")
+    carry_gain: float = Field(
+        0.6,
+        ge=0,
+        description="pull of the base towards its pose carried along with the hand, per step",
+    )
+    carry_lateral_gain: float = Field(
+        2.0, ge=0, description="turn (rad per m) towards a sideways lag from the carried pose"
+    )
     posture_gain: float = Field(
         0.1, ge=0, description="pull of the arm back to the initial handling posture, per step"
     )
@@ -144,6 +160,17 @@ class PlannerConfig(BaseModel):
     fallback_rollouts: int = Field(8, ge=0, description="rollouts of the cautious retry")
     sweep_penalty: float = Field(
         0.0, ge=0, description="score added per metre a candidate stands inside the sweep"
+    )
+    carry_slip_weight: float = Field(
+        0.15,
+        ge=0,
+        description="score added per metre the carried base would slip sideways (diff drive)",
+    )
+    carry_clear_weight: float = Field(
+        5.0, ge=0, description="score added per metre the carried base lacks clearance"
+    )
+    carry_margin: float = Field(
+        0.03, ge=0, description="clearance above clearance_min the carried base should keep"
     )
     candidate_radii: tuple[float, ...] = (0.45, 0.55, 0.65, 0.75, 0.85)
     candidate_bearings_deg: tuple[float, ...] = (-60, -45, -30, -15, 0, 15, 30, 45, 60)
@@ -534,6 +561,43 @@ class _Run:
     steps_done: int
 
 
+class _Footprints:
+    """Convex footprints ``(L, 4, 2)`` (world xy) with their edges precomputed for the
+    loop's point queries (:meth:`nearest`; the same distance as
+    :func:`convex_signed_distance`)."""
+
+    def __init__(self, quads: FloatArray) -> None:
+        self.A = np.asarray(quads, dtype=np.float64)
+        self.AB = np.roll(self.A, -1, axis=1) - self.A
+        self.iab2 = 1.0 / np.maximum(np.einsum("lki,lki->lk", self.AB, self.AB), 1e-18)
+
+    def slice(self, lo: int, hi: int) -> _Footprints:
+        """The footprints ``lo:hi`` (views, no copy)."""
+        out = _Footprints.__new__(_Footprints)
+        out.A, out.AB, out.iab2 = self.A[lo:hi], self.AB[lo:hi], self.iab2[lo:hi]
+        return out
+
+    def nearest(self, p: FloatArray) -> tuple[float, FloatArray]:
+        """Signed distance (negative inside) of the point ``p`` (2,) to the nearest
+        footprint and its gradient (2,)."""
+        A, AB = self.A, self.AB
+        AP = p - A
+        t = (AP[..., 0] * AB[..., 0] + AP[..., 1] * AB[..., 1]) * self.iab2
+        t = np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip costs more on small arrays
+        E = AP - t[..., None] * AB
+        d2 = E[..., 0] ** 2 + E[..., 1] ** 2
+        cross = AB[..., 0] * AP[..., 1] - AB[..., 1] * AP[..., 0]
+        inside = np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)
+        k = np.argmin(d2, axis=1)
+        rows = np.arange(len(k))
+        d = np.sqrt(d2[rows, k])
+        sd = np.where(inside, -d, d)
+        i = int(np.argmin(sd))
+        e = E[i, k[i]]
+        g = e / max(float(d[i]), 1e-12)
+        return float(sd[i]), (-g if inside[i] else g)
+
+
 @dataclass
 class _Candidate:
     q: FloatArray
@@ -703,7 +767,9 @@ class Planner:
         if q_init is not None:
             cands = [_Candidate(np.asarray(q_init, dtype=np.float64), math.nan, math.nan, 0.0)]
         else:
-            cands = self.initial_candidates(task, q0, targets[0], obstacles, quads[0], quads)
+            cands = self.initial_candidates(
+                task, q0, targets[0], obstacles, quads[0], quads, targets
+            )
         timings["initial_pose"] = time.perf_counter() - t
         if not cands:
             if r.base == "none":
@@ -858,11 +924,17 @@ class Planner:
         obstacles: Map2D,
         quad0: FloatArray,
         sweep: FloatArray | None = None,
+        path: FloatArray | None = None,
     ) -> list[_Candidate]:
         """Base poses that reach ``T_grasp`` (world) collision-free, best ``C`` first.
 
         ``sweep`` (L, 4, 2): the board's footprints over the whole opening; candidates that
         stand clear of all of them come first (the moving board will not push them).
+        ``path`` (L, 4, 4): the hand targets over the opening (world, ``path[0]`` at the
+        grasp); with it each candidate is scored by where the base would go if it kept its
+        pose relative to the hand (:meth:`carry_prediction`): a base the carried motion drives
+        into an obstacle or the moving board, or that would have to slip sideways (diff
+        drive), is penalised (``carry_*``).
 
         Candidates stand on a ring around the grasp (``candidate_radii`` x
         ``candidate_bearings_deg`` from the board normal) facing the grasp give or take
@@ -878,6 +950,7 @@ class Planner:
         if r.base == "none":
             qs = [q0.copy()]
             tags = [(0.0, 0.0, 0.0)]
+            penalties = [0.0]
         else:
             rad = np.asarray(cfg.candidate_radii)
             bea = np.radians(cfg.candidate_bearings_deg)
@@ -908,20 +981,29 @@ class Planner:
             if cfg.initial == "front":
                 keep &= np.abs(B_) < 1e-9  # straight in front of the grasp, as a person stands
             idx = np.flatnonzero(keep)
-            # prefer a comfortable reach and small bearings / heading offsets for the IK budget
+            carry = np.zeros(len(P))
+            if path is not None and sweep is not None and cfg.initial != "front" and idx.size:
+                c_clear, c_slip = self.carry_prediction(
+                    np.column_stack((P[idx], face[idx])), path, obstacles, sweep
+                )
+                carry[idx] = self._carry_penalty(c_clear, c_slip)
+            # prefer a comfortable reach, small bearings / heading offsets and a base the
+            # carried motion keeps clear for the IK budget
             pref = (
                 np.abs(dist[idx] / self._reach - 0.6)
                 + 0.1 * np.abs(B_[idx])
                 + 0.1 * np.abs(H_[idx])
+                + 4.0 * carry[idx]
             )
             idx = idx[np.argsort(pref)][: cfg.max_ik_candidates]
             qs = [r.configuration(P[i, 0], P[i, 1], face[i], r.neutral_arm()) for i in idx]
             tags = [(float(R_[i]), float(B_[i]), float(H_[i])) for i in idx]
+            penalties = [float(carry[i]) for i in idx]
         if not qs:
             return []
         seeds = self._arm_seeds(T_grasp, qs[0])
         out: list[_Candidate] = []
-        for q, tag in zip(qs, tags, strict=True):
+        for q, tag, pen in zip(qs, tags, penalties, strict=True):
             sol = self._arm_ik(T_grasp, q, seeds)
             if sol is None:
                 continue
@@ -929,7 +1011,9 @@ class Planner:
             c = float(self.clearance(obstacles, sol[None], quad0[None])[0])
             if r.base != "none" and c < cfg.clearance_min:
                 continue
-            out.append(_Candidate(sol, math.nan, c, 0.0, tag))
+            if not self._pregrasp_reachable(T_grasp, sol):
+                pen += 1.0  # the approach could not come in along the hand's axis: last
+            out.append(_Candidate(sol, math.nan, c, pen, tag))
         if not out:
             return []
         Cs = self.manip.costs(np.array([c.q[3:] for c in out]))
@@ -940,7 +1024,7 @@ class Planner:
                 swept_clear[n_c] = float(d.min()) - r.footprint_radius
         for cand, Cv, sc in zip(out, Cs, swept_clear, strict=True):
             cand.C = float(Cv)
-            cand.score = float(Cv) + 2.0 * max(0.0, 0.15 - cand.clearance)
+            cand.score += float(Cv) + 2.0 * max(0.0, 0.15 - cand.clearance)
             if sc < cfg.clearance_min:
                 cand.score += cfg.sweep_penalty * (cfg.clearance_min - sc)
         if cfg.initial == "front":
@@ -948,6 +1032,59 @@ class Planner:
         else:
             out.sort(key=lambda c: c.score)
         return out
+
+    def carry_prediction(
+        self,
+        bases: FloatArray,
+        path: FloatArray,
+        obstacles: Map2D,
+        sweep: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Where base poses ``bases`` ``(M, 3)`` (world x, y, heading) would go if each kept
+        its pose relative to the hand while the hand follows ``path`` ``(L, 4, 4)`` (world,
+        ``path[0]`` the grasp) -- the motion that holds the arm's posture, and so ``C``,
+        unchanged.  Returns per base the smallest platform clearance ``(M,)`` (m) to
+        ``obstacles`` and the board at each opening (footprints ``sweep`` ``(L, 4, 2)``) and,
+        for a differential drive, the sideways slip ``(M,)`` (m) it cannot drive (summed
+        lateral displacement in the base frame; zero for omni and fixed bases)."""
+        B = np.asarray(bases, dtype=np.float64)
+        M, L = len(B), len(path)
+        T0 = path[0]
+        Ri = T0[:3, :3].T
+        # base in the grasp frame: T0^-1 B (planar B)
+        c, s = np.cos(B[:, 2]), np.sin(B[:, 2])
+        rel_p = (np.column_stack((B[:, :2], np.zeros(M))) - T0[:3, 3]) @ Ri.T  # (M, 3)
+        rel_x = np.column_stack((c, s, np.zeros(M))) @ Ri.T  # base x axis, grasp frame
+        P = np.einsum("lij,mj->mli", path[:, :3, :3], rel_p) + path[None, :, :3, 3]
+        X = np.einsum("lij,mj->mli", path[:, :3, :3], rel_x)
+        phi = np.arctan2(X[..., 1], X[..., 0])  # (M, L)
+        pts = P[..., :2].reshape(-1, 2)
+        sd_map = obstacles.signed_distance(pts).reshape(M, L)
+        sd_b, _ = convex_signed_distance(
+            pts, np.broadcast_to(sweep[None], (M, L, 4, 2)).reshape(-1, 4, 2)
+        )
+        clear = np.minimum(sd_map, sd_b.reshape(M, L)).min(axis=1) - self.robot.footprint_radius
+        slip = np.zeros(M)
+        if self.robot.base == "diff_drive" and L > 1:
+            d = np.diff(P[..., :2], axis=1)  # (M, L-1, 2)
+            h = phi[:, :-1]
+            slip = np.abs(-np.sin(h) * d[..., 0] + np.cos(h) * d[..., 1]).sum(axis=1)
+        return clear, slip
+
+    def _carry_penalty(self, clear: FloatArray, slip: FloatArray) -> FloatArray:
+        """Score added for the carried motion's clearance shortfall and sideways slip."""
+        cfg = self.config
+        short = np.maximum(0.0, cfg.clearance_min + cfg.carry_margin - clear)
+        return cfg.carry_clear_weight * short + cfg.carry_slip_weight * slip
+
+    def _pregrasp_reachable(self, T_grasp: FloatArray, q: FloatArray) -> bool:
+        """Whether the arm alone, at ``q``'s base, reaches the pre-grasp ``pregrasp`` back
+        along the hand's approach axis from ``T_grasp`` (world)."""
+        if self.config.pregrasp <= 0.0:
+            return True
+        T_pre = T_grasp.copy()
+        T_pre[:3, 3] -= self.config.pregrasp * T_grasp[:3, 2]
+        return self._arm_ik(T_pre, q, [q[3:]]) is not None
 
     def _arm_seeds(self, T: FloatArray, q: FloatArray) -> list[FloatArray]:
         """Arm seeds for IK near ``T``: a whole-body solution from ``q`` and the rest pose."""
@@ -1007,8 +1144,12 @@ class Planner:
         # bounding circles of the board footprints and a reference distance to the map
         q_cent = quads.mean(axis=1)
         q_rad = np.max(np.linalg.norm(quads - q_cent[:, None], axis=2), axis=1)
+        feet = _Footprints(quads)
         p_ref = q[:2].copy()
         d_map_ref = float(obstacles.signed_distance(q[:2])) if platform else math.inf
+        carried = (
+            _carried_bases(q, targets) if platform and use_null and cfg.carry_gain > 0 else None
+        )
         for j in range(n):
             T = targets[j]
             z = None
@@ -1033,13 +1174,15 @@ class Planner:
                     )
                     near_map = lb_map - r.footprint_radius < cfg.influence
                     if near_map or lb_board - r.footprint_radius < cfg.influence_board:
-                        ahead = quads[j:hi_j]
+                        ahead = feet.slice(j, hi_j)
                         rep, d_map = self._repulsion(q, obstacles if near_map else None, ahead)
                         z[:k] += cfg.lam * cfg.K * rep
                         if near_map:
                             d_map_ref, p_ref = d_map, q[:2].copy()
                 if cfg.use_limits:
                     z[k:] += _limit_gradient(q[3:], lo, hi, cfg.limit_buffer, cfg.limit_gain)
+                if carried is not None:
+                    z[:k] += self._carry_pull(q, carried[j], carried[j] - carried[j - 1])
                 if platform and cfg.posture_gain > 0:
                     z[k:] += cfg.posture_gain * (theta_ref - q[3:])
             it = 0
@@ -1069,7 +1212,8 @@ class Planner:
                 if scale < 1.0:
                     u = u * scale
                 q = r.integrate(q, u)
-                np.clip(q[3:], lo, hi, out=q[3:])
+                th = q[3:]
+                np.minimum(np.maximum(th, lo, out=th), hi, out=th)  # clamp (np.clip: slower)
                 it += 1
             poses[j] = q
             err_p[j], err_r[j], iters[j] = ep, er, it
@@ -1155,8 +1299,7 @@ class Planner:
                 un = N @ (N.T @ np.concatenate((np.zeros(k), za[k:])))
                 if k:
                     Np = N[:k]  # platform rows
-                    A = Np @ Np.T + 1e-6 * np.eye(k)
-                    un = un + N @ (Np.T @ np.linalg.solve(A, za[:k]))
+                    un = un + N @ (Np.T @ _solve_small(Np @ Np.T, za[:k], 1e-6))
                 ua = ua + un
             u[:] = 0.0
             u[act] = ua
@@ -1167,11 +1310,29 @@ class Planner:
             act[k:] &= ~blocked
         return u
 
+    def _carry_pull(self, q: FloatArray, ref: FloatArray, ref_step: FloatArray) -> FloatArray:
+        """Platform inputs pulling the base at ``q`` towards its carried pose ``ref``
+        ``(x, y, phi)`` (world; ``ref_step`` its motion over this opening step): the pose
+        error in base axes times ``carry_gain``; a differential drive turns towards a
+        sideways error (in the direction it is driving, ``carry_lateral_gain``)."""
+        cfg = self.config
+        c, s = math.cos(q[2]), math.sin(q[2])
+        dx, dy = ref[0] - q[0], ref[1] - q[1]
+        ex, ey = c * dx + s * dy, -s * dx + c * dy
+        ephi = float(_wrap(ref[2] - q[2]))
+        g = cfg.carry_gain
+        if self.robot.base == "diff_drive":
+            ahead = c * ref_step[0] + s * ref_step[1]
+            sign = 1.0 if ahead >= 0.0 else -1.0
+            return g * np.array([ex, ephi + cfg.carry_lateral_gain * sign * ey])
+        return g * np.array([ex, ey, ephi])
+
     def _repulsion(
-        self, q: FloatArray, obstacles: Map2D | None, quads: FloatArray
+        self, q: FloatArray, obstacles: Map2D | None, quads: _Footprints | FloatArray
     ) -> tuple[FloatArray, float]:
         """Platform part of ``r`` (eq. 5, Fig. 8): push away from the nearest map obstacle
-        and from the board at its coming openings (footprints ``quads`` (L, 4, 2)), each
+        and from the board at its coming openings (footprints ``quads`` (L, 4, 2), or their
+        :class:`_Footprints`), each
         growing as its clearance shrinks (the moving board acts from farther away,
         ``influence_board``); the two pushes add.  Returns ``(r, distance of the base centre
         to the map)``; ``obstacles=None`` skips the map (known to be out of r's reach).
@@ -1185,13 +1346,13 @@ class Planner:
             d1, g1 = math.inf, np.zeros(2)
         else:
             d1, g1 = obstacles.distance_and_gradient(p)
-        d2, g2 = convex_signed_distance(np.broadcast_to(p, (len(quads), 2)), quads)
-        i = int(np.argmin(d2))
+        feet = quads if isinstance(quads, _Footprints) else _Footprints(quads)
+        d2, g2 = feet.nearest(p)
         k = _NU_BASE[r.base]
         out = np.zeros(k)
         for d, g, infl in (
             (float(d1), g1, cfg.influence),
-            (float(d2[i]), g2[i], max(cfg.influence_board, cfg.influence)),
+            (d2, g2, max(cfg.influence_board, cfg.influence)),
         ):
             c = d - r.footprint_radius
             if c >= infl:
@@ -1268,15 +1429,20 @@ class Planner:
                 ) - r.footprint_radius
                 if float(np.min(c_seg)) < cfg.clearance_min:
                     continue
+                drive_in, held = self._drive_in(cand, q_init, pre, T_pre)
                 arm0 = np.concatenate((cand[:3], q0[3:]))
-                sub = _interp(arm0, np.concatenate((cand[:3], pre[3:])), 0.1)
-                sub += _interp(sub[-1], np.concatenate((q_init[:3], pre[3:])), 0.05)[1:]
+                sub = _interp(arm0, drive_in[0], 0.1) + drive_in[1:]
                 arm_c = self.arm_clearance(np.array(sub), obstacles, quad0)
-                if best is None or arm_c > best[0] + 1e-9:
-                    best = (arm_c, cand)
-                if arm_c >= cfg.arm_clearance_min:
+                # links clear first; then a drive-in that keeps the hand on its approach axis
+                # (unfolding away from the furniture); then the larger back-off
+                moved_in = held and back > 0.0
+                rank = (arm_c >= cfg.arm_clearance_min, moved_in, back, arm_c)
+                if best is None or rank > best[0]:
+                    best = (rank, cand, drive_in)
+                if moved_in and arm_c >= cfg.arm_clearance_min:
                     break
             goal = best[1] if best is not None else q_init.copy()
+            drive_in = best[2] if best is not None else [pre]
             try:
                 path = obstacles.shortest_path(
                     q0[:2],
@@ -1300,11 +1466,12 @@ class Planner:
             q_init[2] += turns
             pre = pre.copy()
             pre[2] += turns
-            # unfold the arm to the pre-grasp posture, then drive in
-            qa = np.concatenate((stream[-1][:3], pre[3:]))
+            drive_in = [d + np.r_[0.0, 0.0, turns, np.zeros(len(d) - 3)] for d in drive_in]
+            # unfold the arm to the drive-in's first posture, then drive in
+            qa = np.concatenate((stream[-1][:3], drive_in[0][3:]))
             stream += _interp(stream[-1], qa, 0.05)[1:]
-            qb = np.concatenate((q_init[:3], pre[3:]))
-            stream += _interp(stream[-1], qb, 0.02)[1:]
+            for qd in drive_in[1:]:
+                stream += _interp(stream[-1], qd, 0.02)[1:]
         else:
             stream += _interp(stream[-1], pre, 0.05)[1:]
         # straight in: Cartesian steps
@@ -1322,6 +1489,31 @@ class Planner:
                 np.min(self.clearance(obstacles, S, np.broadcast_to(quad0, (len(S), 4, 2))))
             )
         return stream, clear_min, None
+
+    def _drive_in(
+        self, q_back: FloatArray, q_init: FloatArray, pre: FloatArray, T_pre: FloatArray
+    ) -> tuple[list[FloatArray], bool]:
+        """Poses of the straight drive from the backed-off base ``q_back`` to ``q_init``'s
+        base, the arm moving the hand in along its approach axis to the pre-grasp ``T_pre``
+        (world) as the base closes in -- a base turned away from the handle would otherwise
+        sweep the hand sideways past the board -- or, when the arm cannot, keeping the
+        pre-grasp posture ``pre``.  Steps of at most 2 cm; the last pose is ``pre``.
+        Returns the poses and whether the hand was kept on its approach axis."""
+        r = self.robot
+        d = float(np.linalg.norm(q_init[:2] - q_back[:2]))
+        n = max(1, int(math.ceil(d / 0.02)))
+        held = [pre]
+        for i in range(n - 1, -1, -1):  # from the handling pose backwards
+            qb = pre.copy()
+            qb[:3] = q_back[:3] + (q_init[:3] - q_back[:3]) * (i / n)
+            qb[3:] = held[-1][3:]
+            T = T_pre.copy()
+            T[:3, 3] -= d * (1.0 - i / n) * T_pre[:3, 2]
+            sol, ok, _ = r.ik(T, qb, max_iter=self.config.ik_iters, tol=1e-4)
+            if not ok:
+                return [np.concatenate((q_back[:3], pre[3:])), pre], False
+            held.append(sol)
+        return held[::-1], True
 
     # -- store -------------------------------------------------------------------------------
 
@@ -1437,12 +1629,23 @@ class Planner:
         )
         idx = np.flatnonzero(clear >= cfg.clearance_min + 0.01)
         idx = idx[np.argsort(np.abs(B_[idx]) + 0.3 * np.abs(R_[idx] - 0.6))][:10]
-        # arm seeds: a whole-body solution (its base may stand in the way, its arm posture
-        # is a good start), the current posture and the rest posture
-        seeds = (
-            self._arm_seeds(T_place, r.configuration(*P[idx[0]], face[idx[0]])) if len(idx) else []
-        )
         out: list[FloatArray] = []
+        # whole-body solutions from the current pose (its arm is stretched out to the
+        # furniture) and from the best ring pose: where one puts the base is a candidate of
+        # its own when it keeps clear (the ring's bases face the place point; an arm mounted
+        # off-centre may want the base turned); their arm postures seed the ring's IK
+        seeds: list[FloatArray] = []
+        starts = [q] + ([r.configuration(*P[idx[0]], face[idx[0]])] if len(idx) else [])
+        for q_start in starts:
+            q_wb, ok, _ = r.ik(T_place, q_start, move_base=True, max_iter=150)
+            if not ok:
+                continue
+            seeds.append(q_wb[3:])
+            c_wb = float(self.clearance(obstacles, q_wb[None], quad[None])[0])
+            if c_wb >= cfg.clearance_min + 0.01 and r.limit_margin(q_wb) >= 0.0:
+                out.append(q_wb)
+                break
+        seeds.append(r.neutral_arm())
         for i in idx:
             qc = r.configuration(P[i, 0], P[i, 1], face[i], r.neutral_arm())
             sol = self._arm_ik(T_place, qc, [*seeds, q[3:]])
@@ -1462,6 +1665,27 @@ class Planner:
 # --------------------------------------------------------------------------------------------
 
 
+def _carried_bases(q: FloatArray, targets: FloatArray) -> FloatArray:
+    """Base poses ``(N, 3)`` (world x, y, heading) that keep the base at ``q`` in its pose
+    relative to the hand as the hand goes through ``targets`` ``(N, 4, 4)`` (world,
+    ``targets[0]`` the hand's pose at ``q``); headings continuous."""
+    T0i = np.linalg.inv(targets[0])
+    rel = T0i @ _planar(float(q[0]), float(q[1]), float(q[2]))
+    B = targets @ rel
+    phi = np.unwrap(np.arctan2(B[:, 1, 0], B[:, 0, 0]))
+    phi += q[2] - phi[0]
+    return np.column_stack((B[:, 0, 3], B[:, 1, 3], phi))
+
+
+def _solve_small(A: FloatArray, b: FloatArray, reg: float) -> FloatArray:
+    """``(A + reg I)^-1 b`` for a small symmetric ``A`` (2x2 in closed form)."""
+    if A.shape == (2, 2):
+        a, c, d = A[0, 0] + reg, A[0, 1], A[1, 1] + reg
+        det = a * d - c * c
+        return np.array([d * b[0] - c * b[1], a * b[1] - c * b[0]]) / det
+    return np.linalg.solve(A + reg * np.eye(len(A)), b)
+
+
 def _limit_gradient(
     th: FloatArray, lo: FloatArray, hi: FloatArray, buffer: float, gain: float
 ) -> FloatArray:
@@ -1469,8 +1693,8 @@ def _limit_gradient(
     growing linearly to ``gain`` at a limit, pointing away from it."""
     if buffer <= 0 or gain <= 0:
         return np.zeros_like(th)
-    a = np.clip((buffer - (th - lo)) / buffer, 0.0, 1.0)
-    b = np.clip((buffer - (hi - th)) / buffer, 0.0, 1.0)
+    a = np.minimum(np.maximum((buffer - (th - lo)) / buffer, 0.0), 1.0)
+    b = np.minimum(np.maximum((buffer - (hi - th)) / buffer, 0.0), 1.0)
     return gain * (a - b)
 
 
