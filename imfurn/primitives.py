@@ -72,21 +72,23 @@ def horizontal_line(track: Track) -> KindFit:
     above the horizontal, ``approach_angle_deg`` between the line and the approach direction (when
     known; 0° = along the approach, 90° = across).  Several kinds share one fit per track.
     """
-    return _horizontal_line(track)
+    base = _shared_fit("horizontal line", track, lambda: _horizontal_line(track))
+    fit = dataclasses.replace(base, params=dict(base.params))
+    if track.approach is not None:
+        angle = axis_angle_to(fit.axis, track.approach)
+        fit.params["approach_angle_deg"] = float(np.degrees(angle))
+    return fit
 
 
 def _horizontal_line(track: Track) -> KindFit:
+    """The line's geometry (everything but what depends on the approach)."""
     P = track.positions
-    line = _shared_fit(
-        "line",
-        track,
-        lambda: fit_line(
-            P,
-            threshold=track.threshold,
-            up=track.up,
-            seed=track.rng,
-            max_elevation_deg=CONSENSUS_MAX_ELEVATION_DEG,
-        ),
+    line = fit_line(
+        P,
+        threshold=track.threshold,
+        up=track.up,
+        seed=track.rng,
+        max_elevation_deg=CONSENSUS_MAX_ELEVATION_DEG,
     )
     s = (P - line.point) @ line.direction
     inl = line.inliers if line.inliers.sum() >= 2 else np.ones(len(P), dtype=bool)
@@ -106,8 +108,6 @@ def _horizontal_line(track: Track) -> KindFit:
     if np.linalg.norm(chord) > 1e-6:
         elevations.append(np.pi / 2 - axis_angle_to(chord, track.up))
     params: dict[str, float | str] = {"elevation_deg": float(np.degrees(max(elevations)))}
-    if track.approach is not None:
-        params["approach_angle_deg"] = float(np.degrees(axis_angle_to(direction, track.approach)))
     return KindFit(
         joint_type="prismatic",
         axis=direction,

@@ -19,8 +19,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.ndimage import median_filter
-from scipy.signal import savgol_filter
+from scipy.ndimage import convolve1d, median_filter
+from scipy.signal import savgol_coeffs
 
 from imfurn.models import Phases
 
@@ -38,6 +38,8 @@ MIN_COVERAGE = 0.75
 RETREAT_STARTED = 0.01
 #: ... and has ended at the first sample that draws back less than this (m).
 RETREAT_STEP = 0.002
+#: Five-sample quadratic smoothing weights (symmetric, so correlation and convolution agree).
+_SAVGOL_5_2 = savgol_coeffs(5, 2)
 #: "Slow": below this fraction of the track's median speed.
 SLOW_FRACTION = 0.6
 #: The insertion: samples this far (m) from the grasp point, among the last INSERT_LOOKBACK
@@ -245,10 +247,16 @@ def slow_samples(positions: np.ndarray, noise: float) -> np.ndarray:
     n = len(P)
     if n < 5:
         return np.ones(n, dtype=bool)
-    S = savgol_filter(median_filter(P, size=(3, 1), mode="nearest"), 5, 2, axis=0, mode="interp")
-    step = np.linalg.norm(np.diff(S, axis=0), axis=1)
+    step = np.linalg.norm(np.diff(_smoothed(P), axis=0), axis=1)
     speed = np.r_[step[0], 0.5 * (step[1:] + step[:-1]), step[-1]]
     return speed < max(1.5 * noise, SLOW_FRACTION * float(np.median(speed)))
+
+
+def _smoothed(P: np.ndarray) -> np.ndarray:
+    """The track (N >= 5, 3) after a running median of three (single outliers) and a
+    five-sample quadratic (Savitzky–Golay) smoothing, the ends held."""
+    M = median_filter(P, size=(3, 1), mode="nearest")
+    return convolve1d(M, _SAVGOL_5_2, axis=0, mode="nearest")
 
 
 def pauses(positions: np.ndarray, noise: float) -> np.ndarray:
@@ -262,9 +270,7 @@ def pauses(positions: np.ndarray, noise: float) -> np.ndarray:
     n = len(P)
     if n < 5:
         return np.zeros(n, dtype=bool)
-    # a running median removes single outliers before smoothing
-    S = savgol_filter(median_filter(P, size=(3, 1), mode="nearest"), 5, 2, axis=0, mode="interp")
-    step = np.linalg.norm(np.diff(S, axis=0), axis=1)
+    step = np.linalg.norm(np.diff(_smoothed(P), axis=0), axis=1)
     slow = step < max(2.5 * noise, 0.2 * float(np.median(step)))
     flag = np.zeros(n, dtype=bool)
     for a, b in _runs(slow):
@@ -307,19 +313,20 @@ def _monotone_pieces(q: np.ndarray, a: int, b: int, inliers: np.ndarray) -> list
     extreme; the piece ends at that extreme.  q is taken through a running median of three
     inliers: an outlier displaced along the curve is still an inlier, and must not split it.
     """
-    idx = [i for i in range(a, b) if inliers[i]]
+    idx = (np.flatnonzero(inliers[a:b]) + a).tolist()
     if len(idx) < 2:
         return [(a, b)]
     q = q.copy()
     if len(idx) >= 3:
         q[idx] = median_filter(q[idx], size=3, mode="nearest")
+    q = q.tolist()  # the scan below is sequential: Python floats, not numpy scalars
     pieces: list[tuple[int, int]] = []
     start = ext = idx[0]
     direction = 0.0
     for i in idx[1:]:
         if direction == 0.0:
             if abs(q[i] - q[start]) > 0.02:
-                direction = float(np.sign(q[i] - q[start]))
+                direction = 1.0 if q[i] > q[start] else -1.0
                 ext = i
             continue
         if (q[i] - q[ext]) * direction >= 0:
