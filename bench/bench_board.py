@@ -22,6 +22,7 @@ Columns:
   model CPU   median CPU time of the same (process time: what it costs one core even when
               the machine is shared)
   board ms    median wall time of front_board alone
+  board CPU   median CPU time of front_board alone (the per-stage times below are CPU times too)
 """
 
 from __future__ import annotations
@@ -81,6 +82,7 @@ def run(kind: str, n: int, seed: int, verbose: bool) -> dict[str, object]:
             rows.append({"seed": s, "error": f"model: {exc}"})
             continue
         t1 = time.perf_counter()
+        c1 = time.process_time()
         board = front_board(session, model)
         t2 = time.perf_counter()
         c2 = time.process_time()
@@ -99,6 +101,7 @@ def run(kind: str, n: int, seed: int, verbose: bool) -> dict[str, object]:
             "t_model": 1000 * (t2 - t0),
             "cpu_model": 1000 * (c2 - c0),
             "t_board": 1000 * (t2 - t1),
+            "cpu_board": 1000 * (c2 - c1),
             "n_quads": board.n_quadrangles,
             "n_cands": board.n_candidates,
             "n_kept": board.n_kept,
@@ -161,6 +164,7 @@ def summarise(kind: str, rows: list[dict]) -> dict[str, object]:
         "t_model90": float(np.percentile([r["t_model"] for r in ok], 90)) if ok else float("nan"),
         "t_board": med("t_board", ok),
         "cpu_model": med("cpu_model", ok),
+        "cpu_board": med("cpu_board", ok),
     }
 
 
@@ -168,9 +172,10 @@ def table(results: list[dict]) -> str:
     head = (
         "| kind | n | board in view % | first % | first, corners ≤ 2 cm % | kept % | in cands % "
         "| median (p90) abs dw mm | median (p90) abs dh mm "
-        "| median dc mm | cands: quads → 3D → kept | model ms (p90) | model CPU ms | board ms |"
+        "| median dc mm | cands: quads → 3D → kept | model ms (p90) | model CPU ms | board ms "
+        "| board CPU ms |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 15]
     for r in results:
         lines.append(
             f"| {r['kind']} | {r['n']} | {r['in_view']:.0f} | {r['first']:.1f} | {r['strict']:.1f}"
@@ -178,11 +183,13 @@ def table(results: list[dict]) -> str:
             f" | {r['dw']:.1f} ({r['dw90']:.0f}) | {r['dh']:.1f} ({r['dh90']:.0f}) | {r['dc']:.1f}"
             f" | {r['quads']:.0f} → {r['cands']:.0f} → {r['kept_n']:.0f}"
             f" | {r['t_model']:.0f} ({r['t_model90']:.0f}) | {r['cpu_model']:.0f}"
-            f" | {r['t_board']:.0f} |"
+            f" | {r['t_board']:.0f} | {r['cpu_board']:.0f} |"
         )
-    lines.append("| paper (Fig. 10) | 1 | – | – | – | – | – | – | – | – | 81 → 5 | 4600 | – | – |")
+    lines.append(
+        "| paper (Fig. 10) | 1 | – | – | – | – | – | – | – | – | 81 → 5 | 4600 | – | – | – |"
+    )
     lines.append("")
-    lines.append("Median time per stage of front_board (ms):")
+    lines.append("Median CPU time per stage of front_board (ms):")
     lines.append("")
     names = list(results[0]["stages"]) if results else []
     lines.append("| kind | " + " | ".join(names) + " |")

@@ -7,9 +7,9 @@ with the true board projected by the true camera.
     python bench/bench_quadrangles.py [--n 20] [--seed 0]
 
 Columns: fronts found (best IoU >= 0.8 among the candidates), median best IoU, median rank of the
-best candidate, candidates per image, time per image (one thread).  Both Canny settings are
-shown: the default of ``quadrangles()`` and the lower one ``front_board`` uses
-(``imfurn.perception.board.QUAD_CANNY``).
+best candidate, candidates per image, CPU time per image (process time, one thread).  Both
+Canny settings are shown: the default of ``quadrangles()`` and the lower one ``front_board``
+uses (``imfurn.perception.board.QUAD_CANNY``).
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ def evaluate(items: list[tuple[np.ndarray, list[np.ndarray]]], canny: tuple[floa
     found, ious, ranks, counts, times = 0, [], [], [], []
     total = 0
     for img, fronts in items:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         res = detect_quadrangles(img, canny=canny)
-        times.append(1000 * (time.perf_counter() - t0))
+        times.append(1000 * (time.process_time() - t0))
         counts.append(len(res))
         for q in fronts:
             total += 1
@@ -96,7 +96,7 @@ def main() -> None:
         sets.append((f"sim {kind} (n={args.n})", sim_items(kind, args.n, args.seed)))
     print(
         "| images | Canny | fronts found | median IoU (min) | median rank (max) "
-        "| candidates median (max) | ms/image |"
+        "| candidates median (max) | CPU ms/image |"
     )
     print("|---|---|---|---|---|---|---|")
     for name, items in sets:

@@ -113,3 +113,56 @@ def test_bad_quads() -> None:
         lift_quadrangles(np.zeros((2, 3, 2)), mesh, K, np.eye(4))
     with pytest.raises(InputError):
         lift_quadrangles(np.full((1, 4, 2), np.nan), mesh, K, np.eye(4))
+
+
+def test_rays_cast_on_the_faces_under_the_pixels_hit_as_on_the_whole_mesh() -> None:
+    """The ray casting only builds its structure for the faces whose image may hold a ray's
+    pixel; the first hits are those on the whole mesh."""
+    from imfurn.perception.lifting import _cast, pixel_rays
+
+    c, n, _ = _board(0.3)
+    mesh = trimesh.util.concatenate(
+        [_grid_plane(c, n, 0.5, 0.013), _grid_plane(c - 0.2 * n, n, 1.5, 0.021)]
+    )
+    T_cam = look_at([0.0, 0.05, 1.0], c)
+    rng = np.random.default_rng(3)
+    px = rng.uniform([150, 100], [500, 380], (400, 2))
+    hits, eye = _cast(mesh, px, K, T_cam)
+    dirs, _ = pixel_rays(px, K, T_cam)
+    loc, idx, _ = mesh.ray.intersects_location(
+        np.broadcast_to(eye, dirs.shape), dirs, multiple_hits=False
+    )
+    ref = np.full_like(hits, np.nan)
+    ref[idx] = loc
+    assert np.isfinite(ref[:, 0]).sum() > 300
+    assert np.array_equal(np.isfinite(hits[:, 0]), np.isfinite(ref[:, 0]))
+    assert np.allclose(hits[np.isfinite(hits[:, 0])], ref[np.isfinite(ref[:, 0])], atol=1e-9)
+
+
+def test_batched_plane_fits_match_one_by_one() -> None:
+    from imfurn.perception.lifting import _planes, _quantile_rows
+
+    rng = np.random.default_rng(4)
+    P = rng.normal(size=(30, 25, 3)) * [0.3, 0.2, 0.004]
+    W = rng.uniform(size=(30, 25)) < 0.8
+    c, nrm, rms = _planes(np.where(W[..., None], P, np.nan), W)
+    for i in range(30):
+        Q = P[i][W[i]]
+        _, s, vt = np.linalg.svd(Q - Q.mean(axis=0), full_matrices=False)
+        assert np.allclose(c[i], Q.mean(axis=0))
+        assert abs(nrm[i] @ vt[-1]) == pytest.approx(1.0)
+        assert rms[i] == pytest.approx(s[-1] / np.sqrt(len(Q)))
+    r = rng.uniform(size=(30, 25))
+    q = _quantile_rows(r, W, 0.6)
+    assert np.allclose(q, [np.quantile(r[i][W[i]], 0.6) for i in range(30)])
+
+
+def test_quadrangles_far_outside_the_image() -> None:
+    """Pixel coordinates far outside any image neither blow up the face culling nor land."""
+    c, n, corners = _board(0.0)
+    mesh = _grid_plane(c, n, 1.2)
+    T_cam = look_at([0.0, 0.0, 1.0], c)
+    q = _quad(T_cam, corners)
+    far = q + np.array([5e7, -3e7])
+    assert lift_quadrangles(far[None], mesh, K, T_cam) == []
+    assert [lf.index for lf in lift_quadrangles(np.stack([q, far]), mesh, K, T_cam)] == [0]

@@ -99,3 +99,21 @@ def test_bad_shapes(pts: np.ndarray) -> None:
 def test_bad_transform() -> None:
     with pytest.raises(InputError):
         scan_mesh(np.ones((4, 4, 3)), np.eye(3))
+
+
+def test_grid_discontinuities_as_for_any_triangles() -> None:
+    """The organised scan's discontinuity test, done on the grid, keeps the same triangles as
+    the test on a list of triangles."""
+    from imfurn.perception.patches import _grid_faces, _grid_keep, _keep_triangles
+
+    rng = np.random.default_rng(2)
+    depth = np.full((31, 81), 1.0) + rng.normal(0.0, 0.002, (31, 81))
+    depth[:, 40:] += 0.3
+    depth[12:15, 5:9] = 2.5
+    P = _fan(depth, AZ, EL)
+    valid = rng.uniform(size=(31, 81)) > 0.05
+    V = np.where(valid[..., None], P, 0.0)
+    F = _grid_faces(valid)
+    keep = _grid_keep(V, valid, 4.0)
+    assert np.array_equal(keep, _keep_triangles(V.reshape(-1, 3), F, 4.0))
+    assert 0 < keep.sum() < len(F)

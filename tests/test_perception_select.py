@@ -118,3 +118,20 @@ def test_candidate_behind_camera_is_not_kept(sessions: dict) -> None:
     behind = true + np.array([3.0, 0.0, 0.0])  # 3 m towards (and past) the robot
     sel = _run(s, m, np.stack([true, behind]))
     assert sel.kept[0] and not sel.kept[1]
+
+
+def test_distance_maps_over_a_box_as_over_the_whole_image() -> None:
+    """Within the box asked for, the distance maps truncated at TRUNCATE equal those of the
+    whole image (the box is grown, never recomputed smaller)."""
+    from imfurn.perception.select import TRUNCATE, EdgeField
+
+    rng = np.random.default_rng(5)
+    bins = rng.integers(0, 8, (120, 160)).astype(np.uint8)
+    bins[rng.uniform(size=bins.shape) > 0.03] = 255
+    whole = EdgeField(bins, 1.0)
+    part = EdgeField(bins, 1.0)
+    for box in ([30, 20, 90, 70], [0, 0, 40, 30], [100, 60, 160, 120]):
+        d = part.ensure(np.array([2]), np.array([box]))[2]
+        x0, y0, x1, y1 = box
+        ref = np.minimum(whole.distance(2), TRUNCATE)[y0:y1, x0:x1]
+        assert np.array_equal(np.minimum(d[y0:y1, x0:x1], TRUNCATE), ref)

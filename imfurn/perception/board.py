@@ -52,6 +52,7 @@ RIM_WEIGHT = 1.0  # ranking weight of the rim-on-plane fraction (scan evidence)
 QUAD_WEIGHT = 0.3  # ranking weight of the relative quadrangle score (before-image evidence)
 CONTRAST_WEIGHT = 1.0  # ranking weight of the colour contrast across the weakest side
 PATCH_SIZE = 160  # px: longer side of the appearance patch
+_SPACING_SUBSAMPLE = 4  # the scan's spacings are medians over every 4th line and beam
 
 
 def _check_image(img: object, name: str, width: int, height: int) -> np.ndarray:
@@ -66,15 +67,26 @@ def _check_image(img: object, name: str, width: int, height: int) -> np.ndarray:
     return img
 
 
+def _lengths(X: np.ndarray) -> np.ndarray:
+    """Euclidean lengths of the vectors along the last axis (``np.linalg.norm(X, axis=-1)``,
+    several times faster for 3-vectors)."""
+    return np.sqrt(np.einsum("...k,...k->...", X, X))
+
+
 def _decimated(points: np.ndarray) -> np.ndarray:
-    """An organised scan with its beams thinned to about the spacing of its lines."""
+    """An organised scan with its beams thinned to about the spacing of its lines.
+
+    The angular spacings of beams and lines are medians over every
+    :data:`_SPACING_SUBSAMPLE`-th line and beam: only their ratio, rounded, is used.
+    """
     if points.ndim != 3 or min(points.shape[:2]) < 3:
         return points
+    k = _SPACING_SUBSAMPLE if min(points.shape[:2]) >= 3 * _SPACING_SUBSAMPLE else 1
     with np.errstate(invalid="ignore", divide="ignore"):
-        P = points
-        r = np.linalg.norm(P, axis=2)
-        db = np.linalg.norm(P[:, 1:] - P[:, :-1], axis=2) / r[:, 1:]
-        dl = np.linalg.norm(P[1:] - P[:-1], axis=2) / r[1:]
+        lines = points[::k]  # every k-th line, all its beams
+        db = _lengths(lines[:, 1:] - lines[:, :-1]) / _lengths(lines[:, 1:])
+        beams = points[:, ::k]  # every k-th beam, all lines
+        dl = _lengths(beams[1:] - beams[:-1]) / _lengths(beams[1:])
     db, dl = db[np.isfinite(db)], dl[np.isfinite(dl)]
     if len(db) == 0 or len(dl) == 0:
         return points
@@ -155,12 +167,12 @@ def front_board(
     says why.  Raises :class:`~imfurn.errors.InputError` for missing or wrongly sized images or a
     malformed scan.
     """
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU time: meaningful on a shared machine too
     times: dict[str, float] = {}
 
     def tick(name: str) -> None:
         nonlocal t0
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         times[name] = round(1000.0 * (t1 - t0), 2)
         t0 = t1
 

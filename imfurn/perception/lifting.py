@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import trimesh
 
@@ -32,6 +33,7 @@ INLIER_TOL = 0.012  # m: hits farther from the plane (a handle, the wall behind)
 MIN_INLIER_FRACTION = 0.6
 MAX_TILT_DEG = 15.0  # the board's normal is within this of horizontal
 SIZE_RANGE = (0.08, 2.5)  # m: plausible width and height of a front board
+_MAX_HITMAP = 1 << 24  # px: beyond this box of sample pixels, ray-cast on the whole mesh
 
 
 @dataclass(frozen=True)
@@ -90,52 +92,147 @@ def _interior(quads: np.ndarray, ring: bool = False) -> np.ndarray:
     return top + t[None, :, None] * (bot - top)
 
 
-def _plane(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Least-squares plane (point, unit normal, rms) of ``P`` (k, 3)."""
-    c = P.mean(axis=0)
-    _, s, vt = np.linalg.svd(P - c, full_matrices=False)
-    n = vt[-1]
-    return c, n, float(s[-1] / np.sqrt(len(P)))
+def _planes(P: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares planes of point sets ``P`` (n, k, 3) restricted to ``W`` (n, k) bool, all
+    at once: centroids (n, 3), unit normals (n, 3) (either sign) and rms residuals (n,).
+
+    One batched ``eigh`` of the 3 x 3 scatter matrices instead of an SVD per set; rows with
+    no point give zeros.
+    """
+    k = np.maximum(W.sum(axis=1), 1).astype(np.float64)
+    c = np.where(W[..., None], P, 0.0).sum(axis=1) / k[:, None]
+    D = np.where(W[..., None], P - c[:, None, :], 0.0)  # points outside W may be NaN
+    lam, vec = np.linalg.eigh(np.einsum("nij,nik->njk", D, D))
+    return c, vec[:, :, 0], np.sqrt(np.maximum(lam[:, 0], 0.0) / k)
 
 
-def _robust_plane(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, int] | None:
-    """Plane through the majority of ``P``: fit, keep the closest 60 %, then iterate keeping
-    the points within :data:`INLIER_TOL`.  Returns (point, normal, inlier rms, inlier count)
-    or None."""
-    if len(P) < 4:
-        return None
-    c, n, _ = _plane(P)
-    r = np.abs((P - c) @ n)
-    keep = r <= np.quantile(r, 0.6)  # least-squares on all, then the best 60 %
+def _quantile_rows(r: np.ndarray, W: np.ndarray, q: float) -> np.ndarray:
+    """Per row, the ``q`` quantile of ``r`` (n, k) over the entries where ``W`` (n, k) holds
+    (numpy's default linear interpolation); ``np.nanquantile`` with an axis loops in Python."""
+    a = np.sort(np.where(W, r, np.inf), axis=1)
+    m = W.sum(axis=1)
+    pos = q * np.maximum(m - 1, 0)
+    lo = np.floor(pos).astype(np.intp)
+    hi = np.minimum(lo + 1, np.maximum(m - 1, 0))
+    t = pos - lo
+    rows = np.arange(len(a))
+    va, vb = a[rows, lo], a[rows, hi]
+    with np.errstate(invalid="ignore"):  # rows with no entry: inf - inf
+        return np.where(t >= 0.5, vb - (vb - va) * (1.0 - t), va + (vb - va) * t)
+
+
+def _robust_planes(
+    P: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Planes through the majority of each point set ``P`` (n, k, 3) (points where ``valid``):
+    fit, keep the closest 60 %, then iterate keeping the points within :data:`INLIER_TOL`.
+
+    Returns centroids (n, 3), unit normals (n, 3), inlier rms (n,) and inlier counts (n,);
+    a count of 0 marks a set with too few points.
+    """
+    ok = valid.sum(axis=1) >= 4
+    c, nrm, _ = _planes(P, valid)
+    with np.errstate(invalid="ignore"):
+        r = np.abs(np.einsum("nkj,nj->nk", P - c[:, None, :], nrm))
+    keep = valid & (r <= _quantile_rows(r, valid, 0.6)[:, None])
+    active = ok.copy()
     for _ in range(3):
-        if keep.sum() < 4:
-            return None
-        c, n, _ = _plane(P[keep])
-        new = np.abs((P - c) @ n) <= INLIER_TOL
-        if np.array_equal(new, keep):
+        ok &= keep.sum(axis=1) >= 4
+        active &= ok
+        if not active.any():
             break
-        keep = new
-    if keep.sum() < 4:
-        return None
-    c, n, rms = _plane(P[keep])
-    return c, n, rms, int(keep.sum())
+        c, nrm, _ = _planes(P, keep)
+        with np.errstate(invalid="ignore"):
+            new = valid & (np.abs(np.einsum("nkj,nj->nk", P - c[:, None, :], nrm)) <= INLIER_TOL)
+        moved = active & (new != keep).any(axis=1)
+        keep = np.where(moved[:, None], new, keep)
+        active = moved
+    count = keep.sum(axis=1)
+    ok &= count >= 4
+    c, nrm, rms = _planes(P, keep)
+    return c, nrm, rms, np.where(ok, count, 0)
 
 
-def _rectangle(X: np.ndarray, n: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Gravity-aligned rectangle fitted to corners ``X`` (4, 3) TL, TR, BR, BL on a plane of
-    normal ``n``: returns its corners (same order), width and height."""
-    v = up - (up @ n) * n
-    v /= np.linalg.norm(v)
+def _rectangles(
+    X: np.ndarray, n: np.ndarray, up: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gravity-aligned rectangles fitted to corners ``X`` (m, 4, 3) TL, TR, BR, BL on planes of
+    normals ``n`` (m, 3): returns their corners (same order), widths and heights."""
+    v = up[None, :] - (n @ up)[:, None] * n
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
     h = np.cross(v, n)  # from left to right as seen from the front (n towards the viewer)
-    c = X.mean(axis=0)
-    a = (X - c) @ h
-    b = (X - c) @ v
+    c = X.mean(axis=1)
+    a = np.einsum("mkj,mj->mk", X - c[:, None, :], h)
+    b = np.einsum("mkj,mj->mk", X - c[:, None, :], v)
     sa = np.array([-1.0, 1.0, 1.0, -1.0])
     sb = np.array([1.0, 1.0, -1.0, -1.0])
-    w2 = float(np.mean(a * sa))
-    h2 = float(np.mean(b * sb))
-    corners = c + np.outer(sa * w2, h) + np.outer(sb * h2, v)
+    w2 = (a * sa).mean(axis=1)
+    h2 = (b * sb).mean(axis=1)
+    corners = (
+        c[:, None, :]
+        + (sa[None, :] * w2[:, None])[..., None] * h[:, None, :]
+        + (sb[None, :] * h2[:, None])[..., None] * v[:, None, :]
+    )
     return corners, 2.0 * w2, 2.0 * h2
+
+
+def _faces_under(
+    mesh: trimesh.Trimesh, pixels: np.ndarray, K: np.ndarray, T_ref_camera: np.ndarray
+) -> np.ndarray:
+    """Indices of the faces of ``mesh`` (reference frame) whose image in the camera may contain
+    one of ``pixels`` (m, 2): those whose projected bounding box holds a pixel, and those not
+    wholly in front of the camera.
+
+    A ray through a pixel can only hit such a face, and building the ray-casting structure
+    costs about as much per face as all the rays together: the scan covers the whole image,
+    the quadrangles a part of it.
+    """
+    F = mesh.faces
+    px = np.rint(pixels)
+    o = px.min(axis=0)
+    size = (px.max(axis=0) - o + 1).astype(np.intp)
+    if float(size[0]) * float(size[1]) > _MAX_HITMAP:  # pixels far outside any image
+        return np.arange(len(F))
+    Ti = np.linalg.inv(T_ref_camera)
+    p = mesh.vertices @ Ti[:3, :3].T + Ti[:3, 3]
+    z = p[:, 2]
+    front = z > 1e-6
+    zs = np.where(front, z, 1.0)
+    uv = np.stack([K[0, 0] * p[:, 0] / zs + K[0, 2], K[1, 1] * p[:, 1] / zs + K[1, 2]], axis=1)
+    a, b, c = uv[F[:, 0]], uv[F[:, 1]], uv[F[:, 2]]
+    lo = np.floor(np.minimum(np.minimum(a, b), c))
+    hi = np.ceil(np.maximum(np.maximum(a, b), c))
+    hitmap = np.zeros((size[1], size[0]), np.uint8)
+    ij = (px - o).astype(np.intp)
+    hitmap[ij[:, 1], ij[:, 0]] = 1
+    S = cv2.integral(hitmap)  # (h + 1, w + 1) inclusive prefix sums
+    a = np.clip(lo - o, 0, size).astype(np.intp)  # clipped to the pixels' box
+    b = np.clip(hi - o + 1, 0, size).astype(np.intp)
+    inside = (a[:, 0] < b[:, 0]) & (a[:, 1] < b[:, 1])
+    n_px = S[b[:, 1], b[:, 0]] - S[a[:, 1], b[:, 0]] - S[b[:, 1], a[:, 0]] + S[a[:, 1], a[:, 0]]
+    behind = ~(front[F[:, 0]] & front[F[:, 1]] & front[F[:, 2]])
+    return np.flatnonzero((inside & (n_px > 0)) | behind)
+
+
+def _cast(
+    mesh: trimesh.Trimesh, pixels: np.ndarray, K: np.ndarray, T_ref_camera: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """First hits (m, 3) (NaN for none) on ``mesh`` of the rays through ``pixels`` (m, 2), and
+    the camera centre (3,); reference frame."""
+    dirs, eye = pixel_rays(pixels, K, T_ref_camera)
+    hits = np.full((len(dirs), 3), np.nan)
+    faces = _faces_under(mesh, pixels, K, T_ref_camera)
+    if len(faces) == 0:
+        return hits, eye
+    F = mesh.faces[faces]
+    used, F = np.unique(F, return_inverse=True)  # Embree's build time grows with the vertices
+    sub = trimesh.Trimesh(mesh.vertices[used], F.reshape(-1, 3), process=False)
+    loc, ray_idx, _ = sub.ray.intersects_location(
+        np.broadcast_to(eye, dirs.shape), dirs, multiple_hits=False
+    )
+    if len(ray_idx):
+        hits[ray_idx] = loc
+    return hits, eye
 
 
 def lift_quadrangles(
@@ -174,6 +271,7 @@ def lift_quadrangles(
         raise InputError(f"expected finite (N, 4, 2) quadrangles, got {Q.shape}", field="quads")
     if len(mesh.faces) == 0:
         return []
+    T_ref_camera = np.asarray(T_ref_camera, dtype=np.float64)
     up_v = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=np.float64)
     up_v = up_v / np.linalg.norm(up_v)
     n = len(Q)
@@ -181,59 +279,45 @@ def lift_quadrangles(
     ring = _interior(Q, ring=True)  # (n, R, 2)
     g, nr = inner.shape[1], ring.shape[1]
     samples = np.concatenate([inner, ring], axis=1)
-    dirs, eye = pixel_rays(samples.reshape(-1, 2), K, T_ref_camera)
-    origins = np.broadcast_to(eye, dirs.shape)
-    loc, ray_idx, _ = mesh.ray.intersects_location(origins, dirs, multiple_hits=False)
-    all_hits = np.full((n * (g + nr), 3), np.nan)
-    if len(ray_idx):
-        all_hits[ray_idx] = loc
+    all_hits, eye = _cast(mesh, samples.reshape(-1, 2), K, T_ref_camera)
     all_hits = all_hits.reshape(n, g + nr, 3)
     hits, ring_hits = all_hits[:, :g], all_hits[:, g:]
+    valid = np.isfinite(hits[..., 0])
+    frac = valid.sum(axis=1) / g
+    c, nrm, rms, n_in = _robust_planes(hits, valid & (frac >= MIN_HIT_FRACTION)[:, None])
+    ok = (frac >= MIN_HIT_FRACTION) & (n_in >= MIN_INLIER_FRACTION * g) & (rms <= MAX_PLANE_RMS)
+    nrm = np.where((np.einsum("nj,nj->n", nrm, eye - c) < 0)[:, None], -nrm, nrm)  # outward
+    ok &= np.abs(nrm @ up_v) <= np.sin(np.radians(MAX_TILT_DEG))
     corner_dirs, _ = pixel_rays(Q.reshape(-1, 2), K, T_ref_camera)
     corner_dirs = corner_dirs.reshape(n, 4, 3)
-    sin_tilt = np.sin(np.radians(MAX_TILT_DEG))
-    out: list[Lifted] = []
-    for i in range(n):
-        P = hits[i][np.isfinite(hits[i, :, 0])]
-        frac = len(P) / g
-        if frac < MIN_HIT_FRACTION:
-            continue
-        fit = _robust_plane(P)
-        if fit is None:
-            continue
-        c, nrm, rms, n_in = fit
-        if n_in < MIN_INLIER_FRACTION * g or rms > MAX_PLANE_RMS:
-            continue
-        if nrm @ (eye - c) < 0:
-            nrm = -nrm  # outward: towards the camera
-        if abs(nrm @ up_v) > sin_tilt:
-            continue
-        denom = corner_dirs[i] @ nrm
-        if np.any(np.abs(denom) < 1e-6):
-            continue
-        t = ((c - eye) @ nrm) / denom
-        if np.any(t <= 0):
-            continue
-        X = eye + t[:, None] * corner_dirs[i]
-        rh = ring_hits[i]
-        with np.errstate(invalid="ignore"):
-            on = np.abs((rh - c) @ nrm) <= INLIER_TOL  # NaN (no hit) counts as off
-        edge_in = float(on.mean())
-        corners, w, h = _rectangle(X, nrm, up_v)
-        if not (SIZE_RANGE[0] <= w <= SIZE_RANGE[1] and SIZE_RANGE[0] <= h <= SIZE_RANGE[1]):
-            continue
-        out.append(
-            Lifted(
-                index=i,
-                corners=corners,
-                center=corners.mean(axis=0),
-                normal=nrm,
-                width=w,
-                height=h,
-                plane_rms=rms,
-                hit_fraction=frac,
-                raw_corners=X,
-                edge_inliers=edge_in,
-            )
+    denom = np.einsum("nkj,nj->nk", corner_dirs, nrm)
+    ok &= (np.abs(denom) >= 1e-6).all(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.einsum("nj,nj->n", c - eye, nrm)[:, None] / denom
+    ok &= (t > 0).all(axis=1)
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return []
+    X = eye + t[idx, :, None] * corner_dirs[idx]
+    c, nrm = c[idx], nrm[idx]
+    with np.errstate(invalid="ignore"):  # NaN (no hit) counts as off
+        on = np.abs(np.einsum("nkj,nj->nk", ring_hits[idx] - c[:, None, :], nrm)) <= INLIER_TOL
+    edge_in = on.mean(axis=1)
+    corners, w, h = _rectangles(X, nrm, up_v)
+    lo, hi = SIZE_RANGE
+    size_ok = (w >= lo) & (w <= hi) & (h >= lo) & (h <= hi)
+    return [
+        Lifted(
+            index=int(idx[j]),
+            corners=corners[j],
+            center=corners[j].mean(axis=0),
+            normal=nrm[j],
+            width=float(w[j]),
+            height=float(h[j]),
+            plane_rms=float(rms[idx[j]]),
+            hit_fraction=float(frac[idx[j]]),
+            raw_corners=X[j],
+            edge_inliers=float(edge_in[j]),
         )
-    return out
+        for j in np.flatnonzero(size_ok).tolist()
+    ]

@@ -31,37 +31,70 @@ _MIN_EDGE = 0.01  # m: edges shorter than this are never a discontinuity
 
 def _keep_triangles(P: np.ndarray, F: np.ndarray, ratio: float) -> np.ndarray:
     """Mask of triangles ``F`` (indices into ``P``, scan frame) with no edge across a depth
-    discontinuity: the longest edge shorter than ``ratio`` x range x the median over all
-    triangles of longest edge / range (the angular size of a cell)."""
+    discontinuity (see :func:`_continuous`)."""
     a, b, c = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
-    e2 = np.stack(
-        [
-            np.einsum("ij,ij->i", a - b, a - b),
-            np.einsum("ij,ij->i", b - c, b - c),
-            np.einsum("ij,ij->i", c - a, c - a),
-        ],
-        axis=1,
-    )
+    ab, bc, ca = (np.einsum("ij,ij->i", d, d) for d in (a - b, b - c, c - a))
     r2 = np.einsum("ij,ij->i", P, P)
-    rmin = np.sqrt(np.maximum(np.minimum(np.minimum(r2[F[:, 0]], r2[F[:, 1]]), r2[F[:, 2]]), 1e-12))
-    emin, emax = np.sqrt(e2.min(axis=1)), np.sqrt(e2.max(axis=1))
+    return _continuous((ab, bc, ca), (r2[F[:, 0]], r2[F[:, 1]], r2[F[:, 2]]), ratio)
+
+
+def _continuous(
+    edges2: tuple[np.ndarray, ...], ranges2: tuple[np.ndarray, ...], ratio: float
+) -> np.ndarray:
+    """Mask of triangles, given their three squared edge lengths and squared vertex ranges
+    (arrays of any one shape), whose longest edge is shorter than ``ratio`` x range x the
+    median over all of them of longest edge / range (the angular size of a cell)."""
+    e_ab, e_bc, e_ca = edges2
+    r_a, r_b, r_c = ranges2
+    rmin = np.sqrt(np.maximum(np.minimum(np.minimum(r_a, r_b), r_c), 1e-12))
+    emin = np.sqrt(np.minimum(np.minimum(e_ab, e_bc), e_ca))
+    emax = np.sqrt(np.maximum(np.maximum(e_ab, e_bc), e_ca))
     rel = emax / rmin  # on a smooth surface facing the laser: the cell's diagonal
-    spacing = float(np.median(rel)) if len(rel) else 0.0
+    spacing = float(np.median(rel)) if rel.size else 0.0
     limit = np.maximum(_MIN_EDGE, ratio * spacing * rmin)
     return (emax <= limit) & (emin > 1e-9)
 
 
 def _grid_faces(valid: np.ndarray) -> np.ndarray:
-    """Two triangles per grid cell whose three vertices are valid; indices into the flat grid."""
+    """Two triangles per grid cell whose three vertices are valid; indices into the flat grid:
+    all cells' ``(00, 10, 01)`` triangles, then all cells' ``(01, 10, 11)`` ones."""
     n_l, n_b = valid.shape
     idx = np.arange(n_l * n_b).reshape(n_l, n_b)
     i00, i01 = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     i10, i11 = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    v = valid.ravel()
     t1 = np.stack([i00, i10, i01], axis=1)
     t2 = np.stack([i01, i10, i11], axis=1)
-    F = np.concatenate([t1, t2])
-    return F[v[F].all(axis=1)]
+    return np.concatenate([t1, t2])[_grid_cells_valid(valid).ravel()]
+
+
+def _grid_cells_valid(valid: np.ndarray) -> np.ndarray:
+    """``(2, L - 1, B - 1)`` whether the two triangles of each cell (see :func:`_grid_faces`)
+    have three valid vertices."""
+    v00, v01, v10, v11 = valid[:-1, :-1], valid[:-1, 1:], valid[1:, :-1], valid[1:, 1:]
+    return np.stack([v00 & v10 & v01, v01 & v10 & v11])
+
+
+def _grid_keep(P: np.ndarray, valid: np.ndarray, ratio: float) -> np.ndarray:
+    """:func:`_grid_faces` restricted to the triangles without a depth discontinuity, computed
+    on the grid ``P`` (L, B, 3) (scan frame): each edge once, no gathers."""
+
+    def d2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        d = a - b
+        return np.einsum("...k,...k->...", d, d)
+
+    down = d2(P[:-1], P[1:])  # (L - 1, B): 00 - 10
+    right = d2(P[:, :-1], P[:, 1:])  # (L, B - 1): 00 - 01
+    diag = d2(P[1:, :-1], P[:-1, 1:])  # (L - 1, B - 1): 10 - 01
+    r2 = np.einsum("...k,...k->...", P, P)
+    r00, r01, r10, r11 = r2[:-1, :-1], r2[:-1, 1:], r2[1:, :-1], r2[1:, 1:]
+    e1 = (down[:, :-1], diag, right[:-1])  # triangle (00, 10, 01)
+    e2 = (diag, right[1:], down[:, 1:])  # triangle (01, 10, 11)
+    cells = _grid_cells_valid(valid)
+    edges = tuple(np.stack([a, b])[cells] for a, b in zip(e1, e2, strict=True))
+    ranges = tuple(np.stack([a, b])[cells] for a, b in ((r00, r01), (r10, r10), (r01, r11)))
+    keep = np.zeros(cells.shape, bool)
+    keep[cells] = _continuous(edges, ranges, ratio)
+    return keep.ravel()[cells.ravel()]
 
 
 def _direction_faces(P: np.ndarray) -> np.ndarray:
@@ -119,7 +152,8 @@ def scan_mesh(
             raise InputError("T_out_scan must be a finite 4x4 transform", field="T_out_scan")
     flat = P.reshape(-1, 3)
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(flat).all(axis=1) & (np.einsum("ij,ij->i", flat, flat) > 1e-12)
+        r2 = np.einsum("ij,ij->i", flat, flat)
+        valid = np.isfinite(r2) & (r2 > 1e-12)  # NaN or inf in any coordinate: not finite
     V = np.where(valid[:, None], flat, 0.0)
     Vout = V if T is None else V @ T[:3, :3].T + T[:3, 3]
     if view is not None:
@@ -127,11 +161,13 @@ def scan_mesh(
     if P.ndim == 3:
         grid = valid.reshape(P.shape[:2])
         F = _grid_faces(grid) if min(P.shape[:2]) >= 2 else np.zeros((0, 3), np.int64)
+        if len(F):
+            F = F[_grid_keep(V.reshape(P.shape), grid, discontinuity)]
     else:
         idx = np.flatnonzero(valid)
         F = idx[_direction_faces(V[idx])] if len(idx) >= 3 else np.zeros((0, 3), np.int64)
-    if len(F):
-        F = F[_keep_triangles(V, F, discontinuity)]
+        if len(F):
+            F = F[_keep_triangles(V, F, discontinuity)]
     if len(F) == 0:
         return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), process=False)
     used = np.zeros(len(V), bool)

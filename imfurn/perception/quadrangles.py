@@ -161,7 +161,7 @@ def detect_quadrangles(
         segs, edges = segments_work(wi, canny=(float(lo), float(hi)))
     except cv2.error as exc:  # pragma: no cover - inputs are validated before
         raise ImfurnError(f"segment or edge detection failed: {exc}") from exc
-    corners, scores, support = _find(segs, edges.maps, edges.density, max_candidates)
+    corners, scores, support = _find(segs, edges.maps, max_candidates)
     segs_in = wi.to_input(segs) if len(segs) else np.zeros((0, 4))
     if len(corners) == 0:
         return _empty(segs_in, edges, wi.scale)
@@ -183,7 +183,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _find(
-    segs: np.ndarray, edges: np.ndarray, edges_density: np.ndarray, max_candidates: int
+    segs: np.ndarray, edges: np.ndarray, max_candidates: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Core search in the working frame; returns corners ``(N, 4, 2)``, scores, supports."""
     _, h, w = edges.shape

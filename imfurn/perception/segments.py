@@ -23,12 +23,14 @@ from imfurn.errors import ImfurnError, InputError
 __all__ = [
     "WORK_SIZE",
     "EdgeMaps",
+    "canny_image",
     "collinear_lines",
     "edge_bins",
     "drop_covered",
     "extend_segments",
     "hough_segments",
     "merge_collinear",
+    "near_bin_lut",
     "oriented_edges",
     "refine_on_edges",
     "segments",
@@ -170,12 +172,37 @@ class EdgeMaps:
 
     bins: np.ndarray
     maps: np.ndarray
-    density: np.ndarray
+
+    @property
+    def density(self) -> np.ndarray:
+        """``(N_BINS,)`` fraction of pixels set in each map."""
+        return np.array([cv2.countNonZero(m) for m in self.maps]) / max(1, self.bins.size)
 
     @property
     def canny(self) -> np.ndarray:
         """``(h, w)`` uint8 Canny edge image (255 on edges)."""
-        return np.where(self.bins != 255, 255, 0).astype(np.uint8)
+        return canny_image(self.bins)
+
+
+def _sobel(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(gx, gy)`` int16 3 x 3 Sobel gradients of a grey or BGR image; for BGR, per pixel
+    those of the channel with the largest L1 gradient (the first of equals).
+
+    Channel by channel with OpenCV masked copies: numpy over interleaved channels costs
+    several times more."""
+    if img.ndim == 2:
+        return cv2.Sobel(img, cv2.CV_16S, 1, 0, ksize=3), cv2.Sobel(img, cv2.CV_16S, 0, 1, ksize=3)
+    chans = cv2.split(img)
+    xs = [cv2.Sobel(c, cv2.CV_16S, 1, 0, ksize=3) for c in chans]
+    ys = [cv2.Sobel(c, cv2.CV_16S, 0, 1, ksize=3) for c in chans]
+    m0, m1, m2 = (np.abs(x) + np.abs(y) for x, y in zip(xs, ys, strict=True))
+    s1 = cv2.compare(m1, m0, cv2.CMP_GT)
+    s2 = cv2.compare(m2, cv2.max(m0, m1), cv2.CMP_GT)
+    gx, gy = xs[0], ys[0]
+    for m, k in ((s1, 1), (s2, 2)):
+        cv2.copyTo(xs[k], m, gx)
+        cv2.copyTo(ys[k], m, gy)
+    return gx, gy
 
 
 def edge_bins(wi: WorkImage, canny: tuple[float, float] | None = None) -> np.ndarray:
@@ -183,25 +210,33 @@ def edge_bins(wi: WorkImage, canny: tuple[float, float] | None = None) -> np.nda
     none); see :func:`oriented_edges`."""
     lo, hi = (CANNY_LOW, CANNY_HIGH) if canny is None else canny
     src = wi.gray if wi.color is None else wi.color
-    blur = cv2.GaussianBlur(src, (5, 5), 1.0)
-    sx = cv2.Sobel(blur, cv2.CV_16S, 1, 0, ksize=3)
-    sy = cv2.Sobel(blur, cv2.CV_16S, 0, 1, ksize=3)
-    if sx.ndim == 3:
-        m = np.abs(sx) + np.abs(sy)
-        m0, m1, m2 = m[..., 0], m[..., 1], m[..., 2]
-        s1 = m1 > m0
-        s2 = m2 > np.maximum(m0, m1)
-        gx = np.where(s2, sx[..., 2], np.where(s1, sx[..., 1], sx[..., 0]))
-        gy = np.where(s2, sy[..., 2], np.where(s1, sy[..., 1], sy[..., 0]))
-    else:
-        gx, gy = sx, sy
+    gx, gy = _sobel(cv2.GaussianBlur(src, (5, 5), 1.0))
     edges = cv2.Canny(gx, gy, lo, hi, L2gradient=True)
-    ang = cv2.phase(gx.astype(np.float32), gy.astype(np.float32))  # [0, 2 pi)
-    b = (np.floor(ang * np.float32(N_BINS / np.pi) + np.float32(N_BINS / 2 + 0.5))).astype(
-        np.uint8
-    ) % N_BINS
-    b[edges == 0] = 255
+    b = np.full(edges.shape, 255, np.uint8)
+    on = np.flatnonzero(edges)  # the direction is only needed on edge pixels
+    if len(on):
+        ang = cv2.phase(
+            gx.reshape(-1)[on].astype(np.float32), gy.reshape(-1)[on].astype(np.float32)
+        ).reshape(-1)  # [0, 2 pi)
+        k = np.floor(ang * np.float32(N_BINS / np.pi) + np.float32(N_BINS / 2 + 0.5))
+        b.reshape(-1)[on] = k.astype(np.uint8) % N_BINS
     return b
+
+
+_CANNY_LUT = np.where(np.arange(256) == 255, 0, 255).astype(np.uint8)
+
+
+def canny_image(bins: np.ndarray) -> np.ndarray:
+    """``(h, w)`` uint8 edge image (255 on edges) of an edge bin image (see :func:`edge_bins`)."""
+    return cv2.LUT(bins, _CANNY_LUT)
+
+
+def near_bin_lut(b: int) -> np.ndarray:
+    """``(256,)`` uint8 table mapping an edge bin image (see :func:`edge_bins`) to 1 where the
+    pixel's bin is within one of ``b`` and 0 elsewhere (for ``cv2.LUT``)."""
+    lut = np.zeros(256, np.uint8)
+    lut[[(b - 1) % N_BINS, b % N_BINS, (b + 1) % N_BINS]] = 1
+    return lut
 
 
 def oriented_edges(wi: WorkImage, canny: tuple[float, float] | None = None) -> EdgeMaps:
@@ -216,11 +251,8 @@ def oriented_edges(wi: WorkImage, canny: tuple[float, float] | None = None) -> E
     kernel = np.ones((2 * EDGE_TOL + 1, 2 * EDGE_TOL + 1), np.uint8)
     out = np.empty((N_BINS, *b.shape), np.uint8)
     for k in range(N_BINS):
-        lo, hi = (k - 1) % N_BINS, (k + 1) % N_BINS
-        m = ((b == k) | (b == lo) | (b == hi)).view(np.uint8)
-        out[k] = cv2.dilate(m, kernel)
-    density = out.reshape(N_BINS, -1).mean(axis=1, dtype=np.float64)
-    return EdgeMaps(bins=b, maps=out, density=density)
+        cv2.dilate(cv2.LUT(b, near_bin_lut(k)), kernel, dst=out[k])
+    return EdgeMaps(bins=b, maps=out)
 
 
 def hough_segments(edges: EdgeMaps) -> np.ndarray:

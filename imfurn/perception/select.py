@@ -34,7 +34,14 @@ import numpy as np
 
 from imfurn.errors import InputError
 from imfurn.models import Articulation
-from imfurn.perception.segments import N_BINS, direction_bin, edge_bins, work_image
+from imfurn.perception.segments import (
+    N_BINS,
+    canny_image,
+    direction_bin,
+    edge_bins,
+    near_bin_lut,
+    work_image,
+)
 from imfurn.plugins import KindRegistry, default_registry
 
 __all__ = [
@@ -43,6 +50,7 @@ __all__ = [
     "Selection",
     "edge_field",
     "grasp_support",
+    "grasp_supports",
     "select_board",
     "side_contrast",
 ]
@@ -72,7 +80,7 @@ EDGE_CANNY = (20.0, 50.0)  # Canny thresholds of the after image's edges
 
 class EdgeField:
     """Oriented distance maps of an image (working frame, see :mod:`.segments`), computed per
-    direction bin when first needed.
+    direction bin when first needed and, for the matching, only over the boxes asked for.
 
     :meth:`distance` ``(b)`` (``(h, w)`` float32) is the distance in px (OpenCV distance
     transform) to the nearest Canny edge pixel whose direction bin is within one of ``b``;
@@ -84,7 +92,7 @@ class EdgeField:
         self.bins = bins
         self.scale = float(scale)
         self._dist = np.empty((N_BINS, *bins.shape), np.float32)
-        self._done = np.zeros(N_BINS, bool)
+        self._box = np.zeros((N_BINS, 4), np.intp)  # x0, y0, x1, y1 computed (x1, y1 past)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -93,27 +101,53 @@ class EdgeField:
     @property
     def canny(self) -> np.ndarray:
         """``(h, w)`` uint8 edge image (255 on edges)."""
-        return np.where(self.bins != 255, 255, 0).astype(np.uint8)
+        return canny_image(self.bins)
 
-    def ensure(self, bins: np.ndarray) -> np.ndarray:
-        """Compute the distance maps of direction ``bins`` (any ints) if not done yet; returns
-        the ``(N_BINS, h, w)`` stack (only the computed maps are valid)."""
-        for b in np.unique(np.asarray(bins) % N_BINS).tolist():
-            if self._done[b]:
+    def ensure(self, bins: np.ndarray, boxes: np.ndarray | None = None) -> np.ndarray:
+        """Compute the distance maps of direction ``bins`` (any ints) over ``boxes`` (one
+        ``x0, y0, x1, y1`` pixel-index box per bin, ``x1, y1`` past the end; default the
+        whole image) where not done yet; returns the ``(N_BINS, h, w)`` stack, valid only
+        inside the boxes computed so far."""
+        h, w = self.shape
+        bins = np.asarray(bins).reshape(-1) % N_BINS
+        if boxes is None:
+            boxes = np.broadcast_to(np.array([0, 0, w, h]), (len(bins), 4))
+        for b, box in zip(bins.tolist(), np.asarray(boxes, dtype=np.intp), strict=True):
+            have = self._box[b]
+            if np.all(have[:2] <= box[:2]) and np.all(have[2:] >= box[2:]):
                 continue
-            e = self.bins
-            near = (e == b) | (e == (b - 1) % N_BINS) | (e == (b + 1) % N_BINS)
-            if near.any():
-                src = np.where(near, 0, 255).astype(np.uint8)
-                self._dist[b] = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_3)
-            else:
-                self._dist[b] = 1e3
-            self._done[b] = True
+            if have[2] > have[0]:  # grow what is there rather than keep two boxes
+                box = np.r_[np.minimum(box[:2], have[:2]), np.maximum(box[2:], have[2:])]
+            self._fill(b, box)
         return self._dist
 
+    def _fill(self, b: int, box: np.ndarray) -> None:
+        """Distance map of bin ``b`` inside ``box``, from the edges within
+        :data:`TRUNCATE` + 1 px around it: exact wherever it is below :data:`TRUNCATE` (the
+        chamfer path to the nearest such edge stays inside that margin), at least
+        :data:`TRUNCATE` elsewhere, which the matching truncates to the same."""
+        h, w = self.shape
+        x0, y0, x1, y1 = (int(v) for v in box)
+        m = int(np.ceil(TRUNCATE)) + 1
+        cx0, cy0, cx1, cy1 = max(0, x0 - m), max(0, y0 - m), min(w, x1 + m), min(h, y1 + m)
+        src = cv2.LUT(self.bins[cy0:cy1, cx0:cx1], _far_lut(b))  # 0 on edges of bin b +- 1
+        out = self._dist[b, y0:y1, x0:x1]
+        if src.size and cv2.countNonZero(src) < src.size:
+            d = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_3)
+            out[...] = d[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
+        else:
+            out[...] = 1e3
+        self._box[b] = box
+
     def distance(self, b: int) -> np.ndarray:
-        """Distance map to the edges of direction bin ``b`` +- 1."""
+        """Distance map to the edges of direction bin ``b`` +- 1 (whole image)."""
         return self.ensure(np.array([b]))[int(b) % N_BINS]
+
+
+def _far_lut(b: int) -> np.ndarray:
+    """``cv2.LUT`` table of an edge bin image: 0 on edges of bin ``b`` +- 1, 255 elsewhere
+    (the sources of a distance transform)."""
+    return np.where(near_bin_lut(b), 0, 255).astype(np.uint8)
 
 
 def edge_field(image: np.ndarray, canny: tuple[float, float] = EDGE_CANNY) -> EdgeField:
@@ -125,46 +159,31 @@ def edge_field(image: np.ndarray, canny: tuple[float, float] = EDGE_CANNY) -> Ed
     return EdgeField(edge_bins(wi, canny), wi.scale)
 
 
-def _contour_samples(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Samples along the closed polygon ``uv`` (4, 2) (working px): points (m, 2), direction
-    bins (m,), side index (m,)."""
-    pts, bins, side = [], [], []
-    for k in range(4):
-        a, b = uv[k], uv[(k + 1) % 4]
-        d = b - a
-        L = float(np.hypot(*d))
-        if L < 1e-6:
-            continue
-        m = int(np.clip(L / SAMPLE_STEP, 3, MAX_SAMPLES_PER_SIDE))
-        t = (np.arange(m) + 0.5) / m
-        pts.append(a + t[:, None] * d)
-        bins.append(np.full(m, direction_bin((d / L)[None])[0]))
-        side.append(np.full(m, k))
-    if not pts:
-        return np.zeros((0, 2)), np.zeros(0, np.intp), np.zeros(0, np.intp)
-    return np.concatenate(pts), np.concatenate(bins), np.concatenate(side)
+def _contour_samples(uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Samples along the closed polygons ``uvs`` (n, 4, 2) (working px), every
+    :data:`SAMPLE_STEP` px (3 to :data:`MAX_SAMPLES_PER_SIDE` per side), ordered by polygon
+    and side: points (m, 2), direction bins (m,), polygon index (m,), side index (m,)."""
+    a = uvs
+    d = np.roll(uvs, -1, axis=1) - a  # (n, 4, 2): side k runs from corner k to k + 1
+    L = np.hypot(d[..., 0], d[..., 1])
+    side_ok = L >= 1e-6
+    cand, side = np.nonzero(side_ok)
+    a, d, L = a[cand, side], d[cand, side], L[cand, side]
+    m = np.clip(L / SAMPLE_STEP, 3, MAX_SAMPLES_PER_SIDE).astype(np.intp)
+    g = np.repeat(np.arange(len(m)), m)
+    t = (np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m) + 0.5) / m[g]
+    bins = direction_bin(d / np.maximum(L, 1e-12)[:, None])
+    return a[g] + t[:, None] * d[g], bins[g], cand[g], side[g]
 
 
 class _Contours:
     """Contour samples of many quadrangles, concatenated (working px), for batched matching."""
 
     def __init__(self, uvs: np.ndarray) -> None:
-        pts, bins, groups, cand = [], [], [], []
-        g = 0
-        for i, uv in enumerate(uvs):
-            p, b, s = _contour_samples(uv)
-            for k in np.unique(s):
-                sel = s == k
-                pts.append(p[sel])
-                bins.append(b[sel])
-                groups.append(np.full(int(sel.sum()), g))
-                cand.append(np.full(int(sel.sum()), i))
-                g += 1
+        uvs = np.asarray(uvs, dtype=np.float64).reshape(-1, 4, 2)
         self.n = len(uvs)
-        self.pts = np.concatenate(pts) if pts else np.zeros((0, 2))
-        self.bins = np.concatenate(bins) if bins else np.zeros(0, np.intp)
-        self.group = np.concatenate(groups) if groups else np.zeros(0, np.intp)
-        self.cand = np.concatenate(cand) if cand else np.zeros(0, np.intp)
+        self.pts, self.bins, self.cand, side = _contour_samples(uvs)
+        self.group = np.cumsum(np.r_[0, (np.diff(self.cand) != 0) | (np.diff(side) != 0)])
         self.g_start = np.flatnonzero(np.r_[True, self.group[1:] != self.group[:-1]])
         self.g_count = np.diff(np.r_[self.g_start, len(self.group)])
         self.g_cand = self.cand[self.g_start]
@@ -172,28 +191,59 @@ class _Contours:
         self.c_start = np.flatnonzero(np.r_[True, self.cand[1:] != self.cand[:-1]])
         self.c_count = np.diff(np.r_[self.c_start, len(self.cand)])
         self.present = np.unique(self.cand)  # candidates with samples, in order
-        self.centroid = np.array([uv.mean(axis=0) for uv in uvs]) if len(uvs) else np.zeros((0, 2))
+        self.centroid = uvs.mean(axis=1)
+        self.by_bin = np.argsort(self.bins, kind="stable")
+        sb = self.bins[self.by_bin]
+        self.bin_start = np.flatnonzero(np.r_[True, sb[1:] != sb[:-1]]) if len(sb) else sb
+        self.bin_values = sb[self.bin_start]
+
+    def rotated(self, angle: float) -> np.ndarray:
+        """The samples (m, 2) rotated by ``angle`` (rad) about their contour's centroid."""
+        if not angle:
+            return self.pts
+        c = self.centroid[self.cand]
+        ca, sa = np.cos(angle), np.sin(angle)
+        r = self.pts - c
+        return c + np.stack([ca * r[:, 0] - sa * r[:, 1], sa * r[:, 0] + ca * r[:, 1]], 1)
+
+    def boxes(
+        self, shape: tuple[int, int], pts: np.ndarray, reach: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per direction bin present, the pixel-index box (``x0, y0, x1, y1``, past the end)
+        that samples ``pts`` (m, 2) shifted by up to ``reach`` px look up in an image of
+        ``shape``: ``(bins, boxes)``."""
+        h, w = shape
+        p = pts[self.by_bin]
+        lo = np.minimum.reduceat(p, self.bin_start, axis=0) - reach
+        hi = np.maximum.reduceat(p, self.bin_start, axis=0) + reach
+        # the lookups' rounding (see match), monotonic in the coordinate
+        ilo = np.clip((lo + 0.5).astype(np.intp), 0, [w - 1, h - 1])
+        ihi = np.clip((hi + 0.5).astype(np.intp), 0, [w - 1, h - 1]) + 1
+        return self.bin_values, np.concatenate([ilo, ihi], axis=1)
 
     def match(
-        self, ef: EdgeField, shifts: np.ndarray, angle: float = 0.0
+        self,
+        ef: EdgeField,
+        grid: np.ndarray,
+        offset: np.ndarray | None = None,
+        angle: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``shifts`` (n, S, 2) per candidate -> match and visible fraction, both (n, S);
-        the contours are first rotated by ``angle`` (rad) about their centroids."""
-        S = shifts.shape[1]
+        """Match and visible fraction, both (n, S), of the contours rotated by ``angle`` (rad)
+        about their centroids, moved by ``offset`` (n, 2) per candidate (default none) and then
+        by each of the shifts ``grid`` (S, 2) (working px)."""
+        S = len(grid)
         m_out = np.zeros((self.n, S))
         v_out = np.zeros((self.n, S))
         if len(self.pts) == 0:
             return m_out, v_out
-        pts = self.pts
-        if angle:
-            c = self.centroid[self.cand]
-            ca, sa = np.cos(angle), np.sin(angle)
-            r = pts - c
-            pts = c + np.stack([ca * r[:, 0] - sa * r[:, 1], sa * r[:, 0] + ca * r[:, 1]], 1)
+        pts = self.rotated(angle)
+        if offset is not None:
+            pts = pts + offset[self.cand]
         h, w = ef.shape
-        dist = ef.ensure(self.bins)
-        P = pts[:, None, :] + shifts[self.cand]  # (M, S, 2)
-        x, y = P[..., 0], P[..., 1]
+        reach = float(np.abs(grid).max()) if grid.size else 0.0
+        dist = ef.ensure(*self.boxes(ef.shape, pts, reach))
+        x = pts[:, 0, None] + grid[None, :, 0]  # (M, S)
+        y = pts[:, 1, None] + grid[None, :, 1]
         inside = (x > -0.5) & (x < w - 0.5) & (y > -0.5) & (y < h - 0.5)
         u = np.clip((x + 0.5).astype(np.intp), 0, w - 1)
         v = np.clip((y + 0.5).astype(np.intp), 0, h - 1)
@@ -208,7 +258,7 @@ class _Contours:
         mean = mean / np.maximum(n_judged, 1.0)
         low = np.minimum.reduceat(np.where(judged, per_side, np.inf), self.c_gstart, axis=0)
         low = np.where(np.isfinite(low), low, 0.0)
-        vis = np.add.reduceat(inside.astype(np.float64), self.c_start, axis=0)
+        vis = np.add.reduceat(n_in, self.c_gstart, axis=0)
         m_out[self.present] = np.where(n_judged >= 2, 0.5 * (mean + low), 0.0)
         v_out[self.present] = vis / self.c_count[:, None]
         return m_out, v_out
@@ -219,6 +269,17 @@ def _grid(r: int, step: int) -> np.ndarray:
     return np.stack(np.meshgrid(a, a), axis=-1).reshape(-1, 2)
 
 
+def _prepare(ef: EdgeField, cont: _Contours, reach: float, rotations: tuple[float, ...]) -> None:
+    """Compute the distance maps, once, over all that a search of ``cont`` with shifts up to
+    ``reach`` px and ``rotations`` (deg) will look up (rather than growing them per call)."""
+    if len(cont.pts) == 0:
+        return
+    boxes = [cont.boxes(ef.shape, cont.rotated(float(np.radians(d))), reach) for d in rotations]
+    ub = boxes[0][0]
+    b = np.stack([bx for _, bx in boxes])
+    ef.ensure(ub, np.concatenate([b[:, :, :2].min(axis=0), b[:, :, 2:].max(axis=0)], axis=1))
+
+
 def _search(
     ef: EdgeField, uvs: np.ndarray, search: int, rotations: tuple[float, ...]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -227,19 +288,21 @@ def _search(
     n = len(uvs)
     cont = _Contours(uvs)
     if search <= 0:
-        m, v = cont.match(ef, np.zeros((n, 1, 2)))
+        m, v = cont.match(ef, np.zeros((1, 2)))
         return m[:, 0], np.zeros((n, 2)), np.zeros(n), v[:, 0]
+    _prepare(ef, cont, float(search + min(2, search)), (0.0, *rotations))
     coarse = _grid(search, SHIFT_COARSE)
-    m, _ = cont.match(ef, np.broadcast_to(coarse, (n, *coarse.shape)))
+    m, _ = cont.match(ef, coarse)
     m = m - SHIFT_PENALTY * np.hypot(coarse[:, 0], coarse[:, 1])[None]
     best = coarse[np.argmax(m, axis=1)]  # (n, 2)
-    fine = best[:, None, :] + _grid(min(2, search), 1)[None]  # (n, F, 2)
+    local = _grid(min(2, search), 1)
+    fine = best[:, None, :] + local[None]  # (n, F, 2)
     out_m = np.full(n, -np.inf)
     out_s, out_a, out_v = np.zeros((n, 2)), np.zeros(n), np.zeros(n)
     rows = np.arange(n)
     for deg in rotations:
         a = float(np.radians(deg))
-        m2, v2 = cont.match(ef, fine, a)
+        m2, v2 = cont.match(ef, local, best, a)
         m2 = m2 - SHIFT_PENALTY * (
             np.hypot(fine[..., 0], fine[..., 1]) + ROTATION_PENALTY * abs(deg)
         )
@@ -274,25 +337,39 @@ def grasp_support(
     """How well the grasp point ``grasp`` (3,) sits on the board rectangle ``corners`` (4, 3)
     (TL, TR, BR, BL, same frame): 1 inside the rectangle (plus :data:`GRASP_MARGIN`) and within
     a handle's standoff (:data:`GRASP_STANDOFF`) in front of it, falling off smoothly outside."""
-    C = np.asarray(corners, dtype=np.float64)
-    c = C.mean(axis=0)
-    hx = C[1] - C[0]
-    vx = C[0] - C[3]
-    wd, ht = float(np.linalg.norm(hx)), float(np.linalg.norm(vx))
-    if wd < 1e-9 or ht < 1e-9:
-        return 0.0
-    hx, vx = hx / wd, vx / ht
-    n = np.cross(hx, vx) if normal is None else np.asarray(normal, dtype=np.float64)
-    n = n / np.linalg.norm(n)
-    off = np.asarray(grasp, dtype=np.float64) - c
-    a, b, dn = abs(off @ hx), abs(off @ vx), off @ n
-    ex = max(0.0, a - wd / 2 - GRASP_MARGIN) + max(0.0, b - ht / 2 - GRASP_MARGIN)
-    ex += max(0.0, GRASP_STANDOFF[0] - dn) + max(0.0, dn - GRASP_STANDOFF[1])
-    return float(np.exp(-0.5 * (ex / GRASP_SIGMA) ** 2))
+    C = np.asarray(corners, dtype=np.float64)[None]
+    n = None if normal is None else np.asarray(normal, dtype=np.float64)[None]
+    return float(grasp_supports(C, grasp, n)[0])
+
+
+def grasp_supports(
+    corners: np.ndarray, grasp: np.ndarray, normals: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`grasp_support` of many rectangles ``corners`` (N, 4, 3) at once (normals
+    (N, 3) or, by default, those of the rectangles): (N,)."""
+    C = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 3)
+    c = C.mean(axis=1)
+    hx = C[:, 1] - C[:, 0]
+    vx = C[:, 0] - C[:, 3]
+    wd, ht = np.linalg.norm(hx, axis=1), np.linalg.norm(vx, axis=1)
+    flat = (wd < 1e-9) | (ht < 1e-9)
+    hx = hx / np.where(flat, 1.0, wd)[:, None]
+    vx = vx / np.where(flat, 1.0, ht)[:, None]
+    n = np.cross(hx, vx) if normals is None else np.asarray(normals, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    off = np.asarray(grasp, dtype=np.float64)[None] - c
+    a = np.abs(np.einsum("ij,ij->i", off, hx))
+    b = np.abs(np.einsum("ij,ij->i", off, vx))
+    dn = np.einsum("ij,ij->i", off, n)
+    ex = np.maximum(0.0, a - wd / 2 - GRASP_MARGIN) + np.maximum(0.0, b - ht / 2 - GRASP_MARGIN)
+    ex += np.maximum(0.0, GRASP_STANDOFF[0] - dn) + np.maximum(0.0, dn - GRASP_STANDOFF[1])
+    return np.where(flat, 0.0, np.exp(-0.5 * (ex / GRASP_SIGMA) ** 2))
 
 
 CONTRAST_OFFSET = 5.0  # px: colour is compared this far inside and outside each side
 CONTRAST_SCALE = 30.0  # BGR distance at which the contrast cue reaches 1/2
+CONTRAST_SIGMA = 2.0  # px: the image is blurred this much before colours are compared
 
 
 def side_contrast(image: np.ndarray, quads: np.ndarray) -> np.ndarray:
@@ -307,11 +384,7 @@ def side_contrast(image: np.ndarray, quads: np.ndarray) -> np.ndarray:
     Q = np.asarray(quads, dtype=np.float64)
     if Q.size == 0:
         return np.zeros(0)
-    img = image if image.ndim == 3 else image[..., None]
-    blur = cv2.GaussianBlur(img, (0, 0), 2.0).astype(np.float32)
-    if blur.ndim == 2:
-        blur = blur[..., None]
-    h, w = blur.shape[:2]
+    h, w = image.shape[:2]
     t = np.linspace(0.1, 0.9, 12)
     a = Q
     b = np.roll(Q, -1, axis=1)
@@ -320,13 +393,19 @@ def side_contrast(image: np.ndarray, quads: np.ndarray) -> np.ndarray:
     nrm = np.stack([d[..., 1], -d[..., 0]], axis=-1) / L[..., None]  # outward (clockwise)
     P = a[:, :, None, :] + t[None, None, :, None] * d[:, :, None, :]  # (N, 4, T, 2)
     off = CONTRAST_OFFSET * nrm[:, :, None, :]
-
-    def sample(X: np.ndarray) -> np.ndarray:
-        u = np.clip(np.rint(X[..., 0]).astype(np.intp), 0, w - 1)
-        v = np.clip(np.rint(X[..., 1]).astype(np.intp), 0, h - 1)
-        return blur[v, u]
-
-    diff = np.linalg.norm(sample(P - off) - sample(P + off), axis=-1)  # (N, 4, T)
+    X = np.stack([P - off, P + off])  # (2, N, 4, T, 2): inside, outside
+    ij = np.rint(X).astype(np.intp)
+    np.clip(ij[..., 0], 0, w - 1, out=ij[..., 0])
+    np.clip(ij[..., 1], 0, h - 1, out=ij[..., 1])
+    # blur only the box the samples lie in, plus the kernel's reach: the same values there
+    reach = int(np.ceil(4.0 * CONTRAST_SIGMA)) + 1
+    lo = np.maximum(ij.reshape(-1, 2).min(axis=0) - reach, 0)
+    hi = np.minimum(ij.reshape(-1, 2).max(axis=0) + reach + 1, [w, h])
+    blur = cv2.GaussianBlur(image[lo[1] : hi[1], lo[0] : hi[0]], (0, 0), CONTRAST_SIGMA)
+    if blur.ndim == 2:
+        blur = blur[..., None]
+    bgr = blur[ij[..., 1] - lo[1], ij[..., 0] - lo[0]].astype(np.float32)
+    diff = np.linalg.norm(bgr[0] - bgr[1], axis=-1)  # (N, 4, T)
     c = np.median(diff, axis=2).min(axis=1)
     return c / (c + CONTRAST_SCALE)
 
@@ -416,7 +495,7 @@ def select_board(
     D = reg.board_motion(articulation, float(q))
     T_ref_camera = np.asarray(T_ref_camera, dtype=np.float64)
     T_ref_furniture = np.asarray(T_ref_furniture, dtype=np.float64)
-    gs = np.array([grasp_support(c, g) for c in C])
+    gs = grasp_supports(C, g)
     nrm = np.cross(C[:, 1] - C[:, 0], C[:, 0] - C[:, 3])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
     facing = nrm[:, 0]
