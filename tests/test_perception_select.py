@@ -135,3 +135,25 @@ def test_distance_maps_over_a_box_as_over_the_whole_image() -> None:
         x0, y0, x1, y1 = box
         ref = np.minimum(whole.distance(2), TRUNCATE)[y0:y1, x0:x1]
         assert np.array_equal(np.minimum(d[y0:y1, x0:x1], TRUNCATE), ref)
+
+
+def test_an_obliquely_seen_board_needs_less_of_the_after_image():
+    """The keep threshold falls where the after camera sees the moved board nearly edge-on
+    (its sides crowd together) and stays whole where it sees it face-on."""
+    from imfurn.perception.select import OBLIQUE_MIN, _view_factor
+
+    # a 40 x 60 cm board in the furniture frame's y-z plane (normal +x), closed
+    C = np.array([[[0.0, 0.2, 0.3], [0.0, -0.2, 0.3], [0.0, -0.2, -0.3], [0.0, 0.2, -0.3]]])
+    nrm = np.array([[1.0, 0.0, 0.0]])
+    I4 = np.eye(4)
+    camera = np.eye(4)
+    camera[:3, 3] = [2.0, 0.0, 0.0]  # in front of the board, looking at it
+    assert _view_factor(C, nrm, I4, camera, I4)[0] == pytest.approx(1.0)
+    side = np.eye(4)
+    side[:3, 3] = [0.0, 2.0, 0.0]  # level with the board's plane: edge-on
+    assert _view_factor(C, nrm, I4, side, I4)[0] == pytest.approx(OBLIQUE_MIN)
+    # the board turned 70 degrees about a vertical axis, seen from the front: in between
+    D = np.eye(4)
+    a = np.radians(70.0)
+    D[:3, :3] = [[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]
+    assert _view_factor(C, nrm, D, camera, I4)[0] == pytest.approx(np.cos(a) / 0.5)

@@ -69,6 +69,11 @@ MIN_SIDE_VISIBLE = 0.3  # a side with less of it inside the image is left out of
 BEFORE_SHIFT = 1  # px: search window in the before image (the candidates come from it)
 BEFORE_WEIGHT = 1.0
 KEEP_MATCH = 0.45  # a candidate is kept when its match reaches this ...
+#: ... less where the after image sees the moved board obliquely: below this |cos| between
+#: the board's normal and the line of sight, its sides crowd together and the edges show
+#: little of it, so the threshold falls in proportion, to at most this fraction of itself
+OBLIQUE_COS = 0.5
+OBLIQUE_MIN = 0.5
 KEEP_GRASP = 0.5  # ... and its grasp support this
 GRASP_WEIGHT = 0.5
 NORMAL_WEIGHT = 0.1
@@ -315,6 +320,26 @@ def _search(
     return out_m, out_s, out_a, out_v
 
 
+def _view_factor(
+    C: np.ndarray,
+    nrm: np.ndarray,
+    D: np.ndarray,
+    T_ref_camera: np.ndarray,
+    T_ref_furniture: np.ndarray,
+) -> np.ndarray:
+    """Per candidate, how far the after-image match may be trusted to show the moved board:
+    ``|cos|`` of the angle between its normal (``nrm``, furniture frame, board closed; moved by
+    ``D``) and the after camera's line of sight to its centre, over :data:`OBLIQUE_COS`,
+    clipped to ``[OBLIQUE_MIN, 1]``."""
+    M = T_ref_furniture @ D
+    centres = C.mean(axis=1) @ M[:3, :3].T + M[:3, 3]
+    normals = nrm @ M[:3, :3].T
+    sight = centres - T_ref_camera[:3, 3]
+    sight /= np.maximum(np.linalg.norm(sight, axis=1, keepdims=True), 1e-12)
+    cos = np.abs(np.einsum("ij,ij->i", normals, sight))
+    return np.clip(cos / OBLIQUE_COS, OBLIQUE_MIN, 1.0)
+
+
 def _rotate(P: np.ndarray, c: np.ndarray, a: float) -> np.ndarray:
     ca, sa = np.cos(a), np.sin(a)
     R = np.array([[ca, -sa], [sa, ca]])
@@ -534,7 +559,9 @@ def select_board(
                 c = uvw[j].mean(axis=0)
                 pred[i] = (_rotate(uvw[j], c, float(a[j])) + s[j] + 0.5) / ef.scale - 0.5
     score = match + pre
-    kept = (match >= KEEP_MATCH) & (gs >= KEEP_GRASP)
+    kept = (match >= KEEP_MATCH * _view_factor(C, nrm, D, T_ref_camera, T_ref_furniture)) & (
+        gs >= KEEP_GRASP
+    )
     order = np.argsort(-score, kind="stable")
     return Selection(
         score=score,
