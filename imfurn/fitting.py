@@ -180,13 +180,6 @@ def _angles_from(X: np.ndarray, G: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
-def turn_residuals(R: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """Angles (rad) by which the hand's rotations ``R`` (N, 3, 3) depart from a fixed grip
-    carried by the board's rotations ``D`` (N, 3, 3), both in the track's frame: a hand
-    holding the handle turns with the board (:func:`grip`)."""
-    return grip(R, D)[1]
-
-
 def turn_log_likelihood(angles: np.ndarray, sigma: float) -> float:
     """Log-likelihood of turn residuals of magnitude ``angles``: the rotation vector of the
     error as an isotropic 3D Gaussian of scale ``sigma``, mixed with slips spread evenly over

@@ -103,6 +103,14 @@ def frame_from_up(up: np.ndarray, forward: np.ndarray | None = None) -> np.ndarr
     return np.stack([e1, np.cross(u, e1), u])
 
 
+def horizontal_unit(v: np.ndarray, up: np.ndarray, min_norm: float = 1e-9) -> np.ndarray | None:
+    """``v`` without its component along the unit vector ``up``, made unit; None when that
+    part is shorter than ``min_norm`` (``v`` too close to vertical to give a direction)."""
+    h = np.asarray(v, dtype=np.float64) - (np.dot(v, up)) * np.asarray(up, dtype=np.float64)
+    n = float(np.linalg.norm(h))
+    return h / n if n > min_norm else None
+
+
 def angle_between(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) between two directions, in [0, π]."""
     c = float(np.dot(unit(a), unit(b)))

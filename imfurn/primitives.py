@@ -273,8 +273,8 @@ def _hinge_from_turning(
     q_arc: np.ndarray,
     i0: int,
 ) -> tuple[np.ndarray, float, np.ndarray] | None:
-    """The hinge from the hand's positions AND its turning: ``(centre, radius, door angles of
-    the inliers, opening sense)`` or None.
+    """The hinge from the hand's positions AND its turning: ``(centre, radius, the inliers'
+    door angles in the opening sense)`` or None.
 
     A hand that holds a door's knob turns with the door, so its yaw gives the door angle of
     every sample directly; with the angles known, ``p_i = c + Rot(up, ψ_i) w`` is linear in

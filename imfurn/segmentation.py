@@ -22,6 +22,7 @@ import numpy as np
 from scipy.ndimage import convolve1d, median_filter
 from scipy.signal import savgol_coeffs
 
+from imfurn.geometry import horizontal_unit
 from imfurn.models import Phases
 
 #: Insert and release are the samples within this distance (m) of the grasp / release point.
@@ -108,11 +109,7 @@ def insertion_direction(positions: np.ndarray, start: int, up: np.ndarray) -> np
     support = (along > 0) & (perp2 < INSERT_TOLERANCE**2)
     counts = support.sum(axis=0)
     best = int(np.flatnonzero(counts == counts.max())[-1])
-    v = U[support[:, best]].mean(axis=0)
-    u = np.asarray(up, dtype=np.float64)
-    h = v - (v @ u) * u
-    nrm = float(np.linalg.norm(h))
-    return h / nrm if nrm > 0.3 else None
+    return horizontal_unit(U[support[:, best]].mean(axis=0), np.asarray(up, dtype=float), 0.3)
 
 
 def handle_from_gripper(gripper: np.ndarray) -> tuple[int, int] | None:

@@ -24,10 +24,9 @@ from imfurn.fitting import (
     select,
     shared_sigma,
     turn_log_likelihood,
-    turn_residuals,
     turn_sigma,
 )
-from imfurn.geometry import local_noise, quat_to_matrix
+from imfurn.geometry import horizontal_unit, local_noise, quat_to_matrix
 from imfurn.models import Articulation, Phases
 from imfurn.plugins import KindRegistry, default_registry
 from imfurn.primitives import shared_fits
@@ -104,6 +103,7 @@ def fit_track(
     ).articulation
 
 
+@shared_fits()
 def analyse_track(
     positions: object,
     *,
@@ -118,34 +118,6 @@ def analyse_track(
     source: str = "track",
 ) -> TrackAnalysis:
     """Like :func:`fit_track`, returning the full :class:`TrackAnalysis`."""
-    with shared_fits():
-        return _analyse(
-            positions,
-            times=times,
-            orientations=orientations,
-            up=up,
-            approach=approach,
-            kind=kind,
-            gripper=gripper,
-            seed=seed,
-            registry=registry,
-            source=source,
-        )
-
-
-def _analyse(
-    positions: object,
-    *,
-    times: object | None,
-    orientations: object | None,
-    up: Sequence[float],
-    approach: Sequence[float] | None,
-    kind: str | None,
-    gripper: object | None,
-    seed: int,
-    registry: KindRegistry | None,
-    source: str,
-) -> TrackAnalysis:
     reg = registry or default_registry()
     P = _positions(positions, source)
     n = len(P)
@@ -300,15 +272,24 @@ def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarr
     (:func:`~imfurn.fitting.grip`), over the inliers of ``best``; None if too few."""
     if track.orientations is None or best.q is None:
         return None
-    idx = np.flatnonzero(best.inliers)
+    sampled = _board_rotations(reg, best.articulation, best.q, best.inliers, 2 * TURN_SAMPLES)
+    if sampled is None:
+        return None
+    idx, D = sampled
+    return horizontal_unit(grip(track.orientations[idx], D)[0][:, 2], track.up, 0.3)
+
+
+def _board_rotations(
+    reg: KindRegistry, art: Articulation, q: np.ndarray, inliers: np.ndarray, most: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Up to ``most`` inlier indices spread over the handling phase and the board's rotation
+    (k, 3, 3) at each one's joint coordinate ``q`` (the kind's board motion); None with fewer
+    than three inliers."""
+    idx = np.flatnonzero(inliers)
     if len(idx) < 3:
         return None
-    idx = idx[np.linspace(0, len(idx) - 1, min(2 * TURN_SAMPLES, len(idx))).round().astype(int)]
-    D = np.array([reg.board_motion(best.articulation, float(best.q[i]))[:3, :3] for i in idx])
-    z = grip(track.orientations[idx], D)[0][:, 2]
-    up = track.up
-    h = z - (z @ up) * up
-    return h / np.linalg.norm(h) if np.linalg.norm(h) > 0.3 else None
+    idx = idx[np.linspace(0, len(idx) - 1, min(most, len(idx))).round().astype(int)]
+    return idx, np.array([reg.board_motion(art, float(q[i]))[:3, :3] for i in idx])
 
 
 def _turn_log_likelihoods(
@@ -327,13 +308,12 @@ def _turn_log_likelihoods(
     residuals = []
     for k, f in fits.items():
         sf = by_kind[k]
-        idx = np.flatnonzero(sf.inliers)
-        if len(idx) < 3:
+        sampled = _board_rotations(reg, sf.articulation, f.q, sf.inliers, TURN_SAMPLES)
+        if sampled is None:
             residuals.append(np.zeros(0))
             continue
-        idx = idx[np.linspace(0, len(idx) - 1, min(TURN_SAMPLES, len(idx))).round().astype(int)]
-        D = np.array([reg.board_motion(sf.articulation, float(f.q[i]))[:3, :3] for i in idx])
-        residuals.append(turn_residuals(track.orientations[idx], D))
+        idx, D = sampled
+        residuals.append(grip(track.orientations[idx], D)[1])
     sigma = turn_sigma(residuals)
     return [
         turn_log_likelihood(a, sigma) * independent * (sf.inliers.sum() / len(a)) if len(a) else 0.0
@@ -375,16 +355,11 @@ def _approach(
     insertion (:func:`~imfurn.segmentation.insertion_direction`).
     """
 
-    def horizontal(v: np.ndarray, min_norm: float) -> np.ndarray | None:
-        h = v - (v @ up) * up
-        nrm = float(np.linalg.norm(h))
-        return h / nrm if nrm > min_norm else None
-
     if given is not None:
         return given, "given"
     if R is not None:
         k = min(start + 3, len(R))
-        v = horizontal(R[start:k, :, 2].mean(axis=0), 0.3)
+        v = horizontal_unit(R[start:k, :, 2].mean(axis=0), up, 0.3)
         if v is not None:
             return v, "orientations"
     if start > 0:
