@@ -37,6 +37,7 @@ import trimesh
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import ConvexHull
 
+from imfurn.collision import RobotCollisionModel, coal_transform
 from imfurn.errors import InputError
 from imfurn.geometry import invert, make_pose
 from imfurn.maps import Map2D
@@ -50,7 +51,7 @@ from imfurn.models import (
 from imfurn.planning.plan import Plan
 from imfurn.planning.planner import convex_signed_distance
 from imfurn.plugins import KindRegistry, default_registry
-from imfurn.robot import MobileManipulator, example_robot_data_dir
+from imfurn.robot import MobileManipulator
 from imfurn.sim.furniture import Furniture, FurnitureSpec
 
 __all__ = [
@@ -74,72 +75,6 @@ FloatArray = npt.NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 
 
-class RobotCollisionModel:
-    """The robot's URDF collision shapes as coal objects, placed in the world for a ``q``.
-
-    Built from the full URDF model (locked joints at the robot's locked configuration), so
-    every link of the robot is included.  ``names`` are pinocchio geometry names
-    (``<link>_<k>``); ``radii`` bounding-sphere radii used as a broad phase.
-    """
-
-    def __init__(self, robot: MobileManipulator, ignore: tuple[str, ...] = ("safety",)) -> None:
-        self.robot = robot
-        full = robot.full_model
-        path = robot.spec.urdf_path()
-        dirs = [str(path.parent), str(path.parent.parent)]
-        erd = example_robot_data_dir()
-        if erd is not None:
-            dirs += [str(erd.parent.parent), str(erd.parent), str(erd)]
-        self.geom = pin.buildGeomFromUrdf(
-            full, str(path), pin.GeometryType.COLLISION, package_dirs=dirs
-        )
-        # drop conservative safety volumes (e.g. TIAGo's hand_safety_box): not the robot's shape
-        drop = [str(o.name) for o in self.geom.geometryObjects if any(p in o.name for p in ignore)]
-        for name in drop:
-            self.geom.removeGeometryObject(name)
-        self.gdata = self.geom.createData()
-        self.data = full.createData()
-        self.q_ref = np.asarray(robot.locked_configuration, dtype=np.float64).copy()
-        self.idx = np.array([full.joints[full.getJointId(n)].idx_q for n in robot.arm_joint_names])
-        self.names = [o.name for o in self.geom.geometryObjects]
-        self.links = [str(full.frames[o.parentFrame].name) for o in self.geom.geometryObjects]
-        self.shapes = [o.geometry for o in self.geom.geometryObjects]
-        radii = []
-        centers = []
-        for o in self.geom.geometryObjects:
-            g = o.geometry
-            g.computeLocalAABB()
-            bb = g.aabb_local
-            lo, hi = np.asarray(bb.min_), np.asarray(bb.max_)
-            centers.append(0.5 * (lo + hi))
-            radii.append(0.5 * float(np.linalg.norm(hi - lo)))
-        self.radii = np.array(radii)
-        self.local_centers = np.array(centers)
-        # hand geometries: on the last arm joint or below it (palm, fingers); they may touch
-        # the part that carries the grasped handle
-        last = max(full.getJointId(n) for n in robot.arm_joint_names)
-
-        def below(j: int) -> bool:
-            while j > 0:
-                if j == last:
-                    return True
-                j = full.parents[j]
-            return False
-
-        self.hand = np.array([below(o.parentJoint) for o in self.geom.geometryObjects])
-
-    def placements(self, q: FloatArray) -> list[FloatArray]:
-        """``T_world_geometry`` (4x4) of every collision shape at configuration ``q``."""
-        qf = self.q_ref.copy()
-        qf[self.idx] = q[3:]
-        full = self.robot.full_model
-        pin.forwardKinematics(full, self.data, qf)
-        pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
-        c, s = math.cos(q[2]), math.sin(q[2])
-        B = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
-        return [B @ M.homogeneous for M in self.gdata.oMg]
-
-
 def _bvh(mesh: trimesh.Trimesh) -> coal.BVHModelOBBRSS:
     bvh = coal.BVHModelOBBRSS()
     bvh.beginModel(len(mesh.faces), len(mesh.vertices))
@@ -147,10 +82,6 @@ def _bvh(mesh: trimesh.Trimesh) -> coal.BVHModelOBBRSS:
     bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int32))
     bvh.endModel()
     return bvh
-
-
-def _tf(T: FloatArray) -> coal.Transform3s:
-    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -226,7 +157,12 @@ def _world(furniture: Furniture, world_map: Map2D | None) -> _World:
         lo[name], hi[name] = mesh.bounds[0].copy(), mesh.bounds[1].copy()
     w = _World(furniture, parts, hulls, lo, hi)
     if world_map is not None:
+        # the furniture's own footprint in the map stands for the meshes above: a solid prism
+        # there would put the cavity the arm reaches into (store) inside an obstacle
+        own = furniture.footprint_world(0.0)[0]
         for k, (poly, h) in enumerate(zip(world_map.polygons, world_map.heights, strict=True)):
+            if _inside(poly, own, tol=0.01):
+                continue
             height = 2.5 if h is None else float(h)
             try:
                 hull = poly[ConvexHull(poly).vertices]
@@ -236,6 +172,14 @@ def _world(furniture: Furniture, world_map: Map2D | None) -> _World:
             name = world_map.names[k] or f"obstacle_{k}"
             w.map_shapes.append((name, _bvh(mesh), mesh.bounds[0].copy(), mesh.bounds[1].copy()))
     return w
+
+
+def _inside(poly: FloatArray, convex: FloatArray, tol: float) -> bool:
+    """Whether every vertex of ``poly`` (k, 2) lies within ``tol`` (m) of the convex polygon
+    ``convex`` (m, 2) or inside it."""
+    P = np.asarray(poly, dtype=np.float64)
+    sd, _ = convex_signed_distance(P, np.broadcast_to(convex, (len(P), *np.shape(convex))))
+    return bool(np.all(sd <= tol))
 
 
 def _prism(poly: FloatArray, height: float) -> trimesh.Trimesh:
@@ -497,12 +441,14 @@ def _link_distance(
         near = np.flatnonzero(gap - col.radii < broad)
         if near.size == 0:
             continue
-        tf_part = _tf(M)
+        tf_part = coal_transform(M)
         for i in near:
             if grasped and col.hand[i] and name in world.parts:
                 continue  # the hand is at the handle: grasping, its contact is expected
             res.clear()
-            d = coal.distance(col.shapes[i], _tf(placements[i]), shape, tf_part, req, res)
+            d = coal.distance(
+                col.shapes[i], coal_transform(placements[i]), shape, tf_part, req, res
+            )
             if d < best:
                 best, what = d, f"{col.links[i]} vs {name}"
     return best, what

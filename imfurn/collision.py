@@ -1,0 +1,142 @@
+"""The robot's collision shapes (coal, from its URDF) and their distance to boxes.
+
+:class:`RobotCollisionModel` places every collision shape of the robot's URDF in the world for
+a configuration ``q`` (the planar base pose and the arm angles); :meth:`~RobotCollisionModel.
+box_distance` is the smallest distance of those shapes to a set of oriented boxes (world) --
+what the planner knows of the furniture it handles (the board at its opening, the pulled-out
+drawer, the carcass's front round the opening).  The execution check in :mod:`imfurn.sim`
+measures the same shapes against the simulated furniture's meshes.
+
+Frames: ``world`` (z up, floor z = 0); boxes are given by their centre pose in the world and
+their half extents.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import coal
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from imfurn.robot import MobileManipulator, example_robot_data_dir
+
+__all__ = ["Box", "RobotCollisionModel", "coal_transform"]
+
+FloatArray = npt.NDArray[np.float64]
+
+Box = tuple[str, FloatArray, FloatArray]
+"""``(name, T_world_box (4, 4) at the box's centre, half extents (3,))``."""
+
+
+def coal_transform(T: FloatArray) -> coal.Transform3s:
+    """A 4x4 pose as a coal transform."""
+    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+class RobotCollisionModel:
+    """The robot's URDF collision shapes as coal objects, placed in the world for a ``q``.
+
+    Built from the full URDF model (locked joints at the robot's locked configuration), so
+    every link of the robot is included.  ``names`` are pinocchio geometry names
+    (``<link>_<k>``); ``radii`` bounding-sphere radii used as a broad phase.
+    """
+
+    def __init__(self, robot: MobileManipulator, ignore: tuple[str, ...] = ("safety",)) -> None:
+        self.robot = robot
+        full = robot.full_model
+        path = robot.spec.urdf_path()
+        dirs = [str(path.parent), str(path.parent.parent)]
+        erd = example_robot_data_dir()
+        if erd is not None:
+            dirs += [str(erd.parent.parent), str(erd.parent), str(erd)]
+        self.geom = pin.buildGeomFromUrdf(
+            full, str(path), pin.GeometryType.COLLISION, package_dirs=dirs
+        )
+        # drop conservative safety volumes (e.g. TIAGo's hand_safety_box): not the robot's shape
+        drop = [str(o.name) for o in self.geom.geometryObjects if any(p in o.name for p in ignore)]
+        for name in drop:
+            self.geom.removeGeometryObject(name)
+        self.gdata = self.geom.createData()
+        self.data = full.createData()
+        self.q_ref = np.asarray(robot.locked_configuration, dtype=np.float64).copy()
+        self.idx = np.array([full.joints[full.getJointId(n)].idx_q for n in robot.arm_joint_names])
+        self.names = [o.name for o in self.geom.geometryObjects]
+        self.links = [str(full.frames[o.parentFrame].name) for o in self.geom.geometryObjects]
+        self.shapes = [o.geometry for o in self.geom.geometryObjects]
+        radii = []
+        centers = []
+        for o in self.geom.geometryObjects:
+            g = o.geometry
+            g.computeLocalAABB()
+            bb = g.aabb_local
+            lo, hi = np.asarray(bb.min_), np.asarray(bb.max_)
+            centers.append(0.5 * (lo + hi))
+            radii.append(0.5 * float(np.linalg.norm(hi - lo)))
+        self.radii = np.array(radii)
+        self.local_centers = np.array(centers)
+        # hand geometries: on the last arm joint or below it (palm, fingers); they may touch
+        # the part that carries the grasped handle
+        last = max(full.getJointId(n) for n in robot.arm_joint_names)
+
+        def below(j: int) -> bool:
+            while j > 0:
+                if j == last:
+                    return True
+                j = full.parents[j]
+            return False
+
+        self.hand = np.array([below(o.parentJoint) for o in self.geom.geometryObjects])
+
+    def placements(self, q: FloatArray) -> list[FloatArray]:
+        """``T_world_geometry`` (4x4) of every collision shape at configuration ``q``."""
+        qf = self.q_ref.copy()
+        qf[self.idx] = q[3:]
+        full = self.robot.full_model
+        pin.forwardKinematics(full, self.data, qf)
+        pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
+        c, s = math.cos(q[2]), math.sin(q[2])
+        B = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
+        return [B @ M.homogeneous for M in self.gdata.oMg]
+
+    def box_distance(
+        self,
+        q: FloatArray,
+        boxes: Sequence[Box],
+        *,
+        skip_hand: bool = False,
+        reach: float = 0.05,
+    ) -> tuple[float, str | None]:
+        """Smallest distance (m, negative when penetrating) of the robot's shapes at ``q`` to
+        ``boxes`` (world) and which pair it is (``"<link> vs <box>"``).  Only pairs whose
+        bounding sphere and box come within ``reach`` are measured: a larger distance is
+        reported as ``(reach, None)``.  ``skip_hand`` leaves the hand's own shapes (palm,
+        fingers) out."""
+        if not boxes:
+            return reach, None
+        placements = self.placements(q)
+        centers = np.array(
+            [T[:3, :3] @ c + T[:3, 3] for T, c in zip(placements, self.local_centers, strict=True)]
+        )
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        best, what = reach, None
+        for name, T_box, half in boxes:
+            local = np.abs((centers - T_box[:3, 3]) @ T_box[:3, :3])
+            gap = np.linalg.norm(np.maximum(0.0, local - half), axis=1)
+            near = np.flatnonzero(gap - self.radii < reach)
+            if near.size == 0:
+                continue
+            shape = coal.Box(*(2.0 * np.asarray(half, dtype=np.float64)))
+            tf_box = coal_transform(T_box)
+            for i in near:
+                if skip_hand and self.hand[i]:
+                    continue
+                res.clear()
+                d = coal.distance(
+                    self.shapes[i], coal_transform(placements[i]), shape, tf_box, req, res
+                )
+                if d < best:
+                    best, what = d, f"{self.links[i]} vs {name}"
+        return best, what
