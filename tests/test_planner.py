@@ -171,6 +171,70 @@ def test_approach_and_store(robot: MobileManipulator, scenes: dict, plans: dict)
         assert p_f[0] <= plan.openings[-1] + 0.05 if kind == "drawer" else p_f[0] < 0
 
 
+def test_store_keeps_clear_of_the_known_furniture(
+    robot: MobileManipulator, scenes: dict, plans: dict
+) -> None:
+    from imfurn.sim.execute import execute
+
+    for kind, plan in plans.items():
+        sc = scenes[kind]
+        pl = Planner(robot, sc.world_map)
+        task = pl.task(sc.model, sc.T_world_furniture)
+        boxes = task.known_boxes(plan.openings[-1])
+        # the recorded clearance is what the robot's shapes keep from those boxes
+        d = min(
+            pl.collision_model.box_distance(np.asarray(q), boxes, skip_hand=k < 2)[0]
+            for k, q in enumerate(plan.store)
+        )
+        assert plan.store_clearance == pytest.approx(d, abs=1e-9)
+        assert plan.store_clearance >= PlannerConfig().store_link_clearance
+        # and the simulated furniture agrees: no link touches it while storing
+        rep = execute(plan, sc.furniture, robot, sc.world_map)
+        assert rep.store_collisions == 0, kind
+
+
+def test_known_boxes_of_a_drawer_and_a_door(scenes: dict) -> None:
+    names = {}
+    for kind in ("drawer", "rotating_door"):
+        sc = scenes[kind]
+        task = Planner(MobileManipulator(bundled_robot_spec())).task(
+            sc.model, sc.T_world_furniture
+        )
+        lo, hi = sc.model.articulation.q_range
+        boxes = task.known_boxes(hi)
+        names[kind] = {b[0] for b in boxes}
+        board = next(b for b in boxes if b[0] == "board")
+        # the board box's centre is the board's centre carried along the board motion,
+        # thickness / 2 behind its face
+        c = task.corners_f.mean(axis=0) - np.array([0.5 * task.thickness, 0.0, 0.0])
+        want = sc.T_world_furniture @ task.D(hi) @ np.append(c, 1.0)
+        np.testing.assert_allclose(board[1][:3, 3], want[:3], atol=1e-9)
+        assert board[2][0] == pytest.approx(0.5 * task.thickness)
+    assert {"drawer_left", "drawer_right", "drawer_floor"} <= names["drawer"]
+    assert not any(n.startswith("drawer_") for n in names["rotating_door"])
+    assert {"carcass_top", "carcass_bottom", "carcass_left", "carcass_right"} <= names["drawer"]
+
+
+def test_unfold_orders_reach_the_target_one_joint_at_a_time() -> None:
+    from imfurn.planning.planner import _unfold
+
+    qa = np.array([0.0, 0.0, 0.0, 0.0, 1.0, -1.0])
+    qb = np.array([0.0, 0.0, 0.0, 0.5, -0.2, 0.3])
+    for order in ("together", "proximal", "distal"):
+        path = np.array(_unfold(qa, qb, 0.05, order))
+        np.testing.assert_allclose(path[0], qa)
+        np.testing.assert_allclose(path[-1], qb)
+        steps = np.abs(np.diff(path, axis=0))
+        assert steps.max() <= 0.05 + 1e-12
+        moving = (steps > 1e-12).sum(axis=1)
+        if order == "together":
+            assert moving.max() == 3
+        else:
+            assert moving.max() == 1
+            first = np.flatnonzero(steps[0] > 1e-12)[0]
+            assert first == (3 if order == "proximal" else 5)
+
+
 def test_plan_json_round_trip(tmp_path, plans: dict) -> None:
     plan = plans["rotating_door"]
     path = tmp_path / "plan.json"

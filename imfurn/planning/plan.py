@@ -65,6 +65,11 @@ class Plan(BaseModel):
     store: list[list[float]] = Field(default_factory=list)
     place_point: list[float] | None = None
     T_world_place: list[list[float]] | None = None
+    store_clearance: float | None = Field(
+        None,
+        description="smallest distance (m) of the robot's shapes over the store stream to the "
+        "furniture the model knows (board, pulled-out body, carcass front); 0.05 = 5 cm or more",
+    )
     candidates_tried: int = 0
     timings: dict[str, float] = Field(default_factory=dict)
     config: dict[str, Any] = Field(default_factory=dict)

@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -64,6 +65,7 @@ import numpy.typing as npt
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
+from imfurn.collision import Box, RobotCollisionModel
 from imfurn.errors import ImfurnError, InputError, PlanningError
 from imfurn.manipulability import CMode, ErrorModel, Manipulability
 from imfurn.maps import Map2D
@@ -190,6 +192,11 @@ class PlannerConfig(BaseModel):
     place_depth: float = Field(0.06, ge=0, description="place point behind the board face")
     place_standoff: float = Field(0.12, ge=0, description="pre-place standoff along the hand")
     place_bearings_deg: tuple[float, ...] = (-30, -15, 0, 15, 30)
+    store_link_clearance: float = Field(
+        0.01,
+        ge=0,
+        description="the store stream's links keep this far from the furniture the model knows",
+    )
     path_resolution: float = Field(0.05, gt=0)
     ik_iters: int = Field(80, ge=1)
 
@@ -427,6 +434,57 @@ class TaskGeometry:
         n = M[:2, 0] / max(float(np.linalg.norm(M[:2, 0])), 1e-12)
         return np.array([a, b, b - depth * n, a - depth * n])
 
+    def known_boxes(self, s: float, frame: float = 0.08, gap: float = 0.01) -> list[Box]:
+        """What the model knows of the furniture, as boxes (world) with the board at opening
+        ``s``: the board (``thickness`` behind its outer face); for a board pulled out along
+        its own normal (a drawer) the body it pulled out of the carcass, from the closed
+        face to the board: its side walls and floor (2 cm thick, inside the board's outline;
+        the interior is where the object goes); and the carcass's front round the closed
+        board's outline (a band ``frame`` wide beyond a ``gap``, 2 cm deep behind the
+        board's thickness)."""
+        C = self.corners_f
+        u, v = C[1] - C[0], C[3] - C[0]
+        w, h = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+        ex = np.array([1.0, 0.0, 0.0])
+        ey = u - (u @ ex) * ex
+        ey /= max(float(np.linalg.norm(ey)), 1e-12)
+        ez = np.cross(ex, ey)
+        R = np.column_stack((ex, ey, ez))
+        c = C.mean(axis=0)
+        t = self.thickness
+        W = self.T_world_furniture
+        D = self.D(s)
+
+        def box(name: str, M: FloatArray, centre: FloatArray, half: tuple) -> Box:
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = centre
+            return (name, M @ T, np.asarray(half, dtype=np.float64))
+
+        out = [box("board", W @ D, c - 0.5 * t * ex, (0.5 * t, 0.5 * w, 0.5 * h))]
+        d = D[:3, 3]
+        if abs(D[0, 1]) < 1e-6 and abs(D[1, 0]) < 1e-6 and d[0] > 1e-3 and abs(d[1]) < 0.2 * d[0]:
+            depth = float(d[0]) - t
+            if depth > 0:
+                mid = c + 0.5 * depth * ex
+                wall = 0.01  # half thickness of the drawer's walls
+                for name, off, half in (
+                    ("drawer_left", -(0.5 * w - wall) * ey, (0.5 * depth, wall, 0.5 * h)),
+                    ("drawer_right", (0.5 * w - wall) * ey, (0.5 * depth, wall, 0.5 * h)),
+                    ("drawer_floor", -(0.5 * h - wall) * ez, (0.5 * depth, 0.5 * w, wall)),
+                ):
+                    out.append(box(name, W, mid + off, half))
+        back = c - (t + 0.01) * ex
+        hw, hh = 0.5 * w + gap, 0.5 * h + gap
+        for name, dy, dz, half in (
+            ("carcass_top", 0.0, hh + 0.5 * frame, (0.01, hw + frame, 0.5 * frame)),
+            ("carcass_bottom", 0.0, -hh - 0.5 * frame, (0.01, hw + frame, 0.5 * frame)),
+            ("carcass_left", -hw - 0.5 * frame, 0.0, (0.01, 0.5 * frame, hh)),
+            ("carcass_right", hw + 0.5 * frame, 0.0, (0.01, 0.5 * frame, hh)),
+        ):
+            out.append(box(name, W, back + dy * ey + dz * ez, half))
+        return out
+
     def taught_targets(self, n: int) -> tuple[FloatArray, FloatArray]:
         """The instructed hand trajectory in the world, resampled by arc length to ``n``
         poses, and the opening nearest to each (for the board obstacle)."""
@@ -465,7 +523,8 @@ class TaskGeometry:
         The board's motion decides, without naming a kind: a board that slid out along its
         own normal (a drawer) carries the interior with it -- the point lies between the closed
         face and the pulled board (40 or 60 % of the way), at the board's top edge or up to
-        8 cm above, the hand pointing down or tilted up to 60 degrees towards the furniture;
+        8 cm above, the hand pointing down or tilted up to 60 degrees towards the furniture, or
+        level into it over the board (a low drawer: an arm from above would cross the board);
         otherwise (doors) the point is ``depth`` behind the part of the closed board's
         outline the open board no longer covers, centred across it, 12 cm above its lower
         edge (the cavity's floor) or above its middle (a shelf), the hand pointing in (level,
@@ -485,7 +544,7 @@ class TaskGeometry:
             top = float(C[:, 2].max())
             for lift in (0.04, 0.08, 0.0):
                 for frac in (0.6, 0.4):
-                    for tilt in (45.0, 30.0, 60.0, 0.0):
+                    for tilt in (45.0, 30.0, 60.0, 0.0, 90.0):
                         a = math.radians(tilt)
                         p_f = np.array(
                             [c[0] + frac * (delta[0] - self.thickness), c[1], top + lift]
@@ -805,10 +864,12 @@ class Planner:
             # every rollout lost the clearance or the handle: once more from the best few
             # candidates with the moving board repelling from farther and further ahead
             # (costs C, so only when the default balance fails)
-            cautious = cfg.model_copy(update={
-                "influence_board": max(cfg.influence_board, cfg.fallback_influence_board),
-                "lookahead": max(cfg.lookahead, cfg.fallback_lookahead),
-            })
+            cautious = cfg.model_copy(
+                update={
+                    "influence_board": max(cfg.influence_board, cfg.fallback_influence_board),
+                    "lookahead": max(cfg.lookahead, cfg.fallback_lookahead),
+                }
+            )
             saved, self.config = self.config, cautious
             try:
                 for cand in cands[: cfg.fallback_rollouts]:
@@ -1418,31 +1479,41 @@ class Planner:
             # then drive straight in to the handling pose; the back-off whose unfolding and
             # drive-in keep the arm's links clear of the obstacles wins
             h = np.array([math.cos(q_init[2]), math.sin(q_init[2])])
-            best: tuple[float, FloatArray] | None = None
+            best: tuple[tuple, FloatArray, list[FloatArray], str] | None = None
+            done = False
             for back in (cfg.approach_backoff, 0.5 * cfg.approach_backoff, 0.0):
                 cand = q_init.copy()
                 cand[:2] = q_init[:2] - back * h
                 seg = np.linspace(cand[:2], q_init[:2], max(2, int(back / 0.02) + 2))
-                c_seg = np.minimum(
-                    obstacles.signed_distance(seg),
-                    convex_signed_distance(seg, np.broadcast_to(quad0, (len(seg), 4, 2)))[0],
-                ) - r.footprint_radius
+                c_seg = (
+                    np.minimum(
+                        obstacles.signed_distance(seg),
+                        convex_signed_distance(seg, np.broadcast_to(quad0, (len(seg), 4, 2)))[0],
+                    )
+                    - r.footprint_radius
+                )
                 if float(np.min(c_seg)) < cfg.clearance_min:
                     continue
                 drive_in, held = self._drive_in(cand, q_init, pre, T_pre)
                 arm0 = np.concatenate((cand[:3], q0[3:]))
-                sub = _interp(arm0, drive_in[0], 0.1) + drive_in[1:]
-                arm_c = self.arm_clearance(np.array(sub), obstacles, quad0)
                 # links clear first; then a drive-in that keeps the hand on its approach axis
-                # (unfolding away from the furniture); then the larger back-off
+                # (unfolding away from the furniture); then the larger back-off; the joints
+                # move together unless that sweeps a link into the furniture
                 moved_in = held and back > 0.0
-                rank = (arm_c >= cfg.arm_clearance_min, moved_in, back, arm_c)
-                if best is None or rank > best[0]:
-                    best = (rank, cand, drive_in)
-                if moved_in and arm_c >= cfg.arm_clearance_min:
+                for order in _UNFOLD_ORDERS:
+                    sub = _unfold(arm0, drive_in[0], 0.1, order) + drive_in[1:]
+                    arm_c = self.arm_clearance(np.array(sub), obstacles, quad0)
+                    rank = (arm_c >= cfg.arm_clearance_min, moved_in, back, arm_c)
+                    if best is None or rank > best[0]:
+                        best = (rank, cand, drive_in, order)
+                    if arm_c >= cfg.arm_clearance_min:
+                        done = moved_in
+                        break
+                if done:
                     break
             goal = best[1] if best is not None else q_init.copy()
             drive_in = best[2] if best is not None else [pre]
+            order = best[3] if best is not None else "together"
             try:
                 path = obstacles.shortest_path(
                     q0[:2],
@@ -1455,9 +1526,13 @@ class Planner:
             except InputError as exc:  # the grid between start and goal would be too large
                 return stream, c0, f"no base path searched: {exc}"
             if path is None:
-                return stream, c0, (
-                    "no collision-free base path from the start pose to the handling pose "
-                    "(the robot is boxed in or the way is blocked)"
+                return (
+                    stream,
+                    c0,
+                    (
+                        "no collision-free base path from the start pose to the handling pose "
+                        "(the robot is boxed in or the way is blocked)"
+                    ),
                 )
             stream += _drive(r.base, q0, path, q_init[2])[1:]
             # the drive ends at q_init's heading up to whole turns: keep phi continuous
@@ -1469,7 +1544,7 @@ class Planner:
             drive_in = [d + np.r_[0.0, 0.0, turns, np.zeros(len(d) - 3)] for d in drive_in]
             # unfold the arm to the drive-in's first posture, then drive in
             qa = np.concatenate((stream[-1][:3], drive_in[0][3:]))
-            stream += _interp(stream[-1], qa, 0.05)[1:]
+            stream += _unfold(stream[-1], qa, 0.05, order)[1:]
             for qd in drive_in[1:]:
                 stream += _interp(stream[-1], qd, 0.02)[1:]
         else:
@@ -1542,33 +1617,37 @@ class Planner:
         if ok:
             stream.append(sol)
         q = stream[-1]
+        # fold the arm to rest where it let go: the joints together unless that sweeps a
+        # link into the open board, then one after the other
+        rest = np.concatenate((q[:3], r.neutral_arm()))
+        folded: list[FloatArray] = []
+        d_fold = -math.inf
+        for order in _UNFOLD_ORDERS:
+            fold = [*stream, *_unfold(q, rest, 0.05, order)[1:]]
+            d = self._store_clearance(fold, task, s_end, release=2) if r.base != "none" else 0.0
+            if d > d_fold:
+                folded, d_fold = fold, d
+            if d >= cfg.store_link_clearance:
+                break
         c_now = float(self.clearance(obstacles, q[None], quad[None])[0])
         need = min(cfg.clearance_min, max(0.0, c_now - 1e-3))
         why = "no collision-free base pose reaches the place point inside the opening"
+        best: tuple[float, list[FloatArray], FloatArray, FloatArray] | None = None
         for p_w, T_place in places:
-            plan.place_point = p_w.tolist()
-            plan.T_world_place = T_place.tolist()
             if r.base == "none":
                 q_place = self._arm_ik(T_place, q, [q[3:], r.neutral_arm()])
                 if q_place is not None:
-                    stream += _interp(stream[-1], q_place, 0.05)[1:]
-                    plan.store = [list(map(float, v)) for v in stream]
-                    return None
+                    out = stream + _interp(stream[-1], q_place, 0.05)[1:]
+                    d = self._store_clearance(out, task, s_end, release=2)
+                    if best is None or d > best[0]:
+                        best = (d, out, p_w, T_place)
+                    if d >= cfg.store_link_clearance:
+                        break
+                    continue
                 why = "the arm cannot reach the place point inside the opening"
                 continue
             cands = self._place_candidates(T_place, q, obstacles, quad, task.T_world_furniture)
             for cand in cands:
-                path = obstacles.shortest_path(
-                    q[:2],
-                    cand[:2],
-                    r.footprint_radius,
-                    clearance=need,
-                    resolution=cfg.path_resolution,
-                    extra=[quad],
-                )
-                if path is None:
-                    why = "no collision-free base path to a pose that reaches the place point"
-                    continue
                 # pre-place: backed off along the hand's approach, reached by the arm alone
                 pre, standoff = None, 0.0
                 for standoff in (cfg.place_standoff, 0.5 * cfg.place_standoff, 0.0):
@@ -1580,27 +1659,95 @@ class Planner:
                 if pre is None:
                     why = "the arm cannot reach the pre-place pose in front of the opening"
                     continue
-                out = list(stream)
-                # fold the arm to rest, drive, unfold to the pre-place pose, go straight in
-                rest = np.concatenate((q[:3], r.neutral_arm()))
-                out += _interp(out[-1], rest, 0.05)[1:]
-                out += _drive(r.base, rest, path, cand[2])[1:]
-                turns = 2 * math.pi * round((out[-1][2] - cand[2]) / (2 * math.pi))
-                cand = cand.copy()
-                cand[2] += turns  # the same heading: keep phi continuous
-                pre = pre.copy()
-                pre[2] += turns
-                out += _interp(out[-1], pre, 0.05)[1:]
-                qk = pre
+                going_in, qk = [], pre
                 for f in np.linspace(0.0, 1.0, 6)[1:]:
                     Tk = T_place.copy()
                     Tk[:3, 3] -= (1.0 - f) * standoff * T_place[:3, 2]
                     qk, _, _ = r.ik(Tk, qk, max_iter=cfg.ik_iters, tol=1e-5)
-                    out.append(qk)
-                out[-1] = cand.copy()
-                plan.store = [list(map(float, v)) for v in out]
-                return None
-        return why
+                    going_in.append(qk)
+                going_in[-1] = cand.copy()
+                d_in = self._store_clearance(going_in, task, s_end)
+                if best is not None and d_in <= best[0]:
+                    continue
+                # fold the arm to rest, drive to a pose backed off along the place pose's
+                # heading, unfold there (away from the furniture), drive in, go straight in;
+                # the joints unfold together unless that sweeps a link into the furniture
+                h = np.array([math.cos(cand[2]), math.sin(cand[2])])
+                found_path = False
+                for back in (cfg.approach_backoff, 0.0):
+                    q_back = cand.copy()
+                    q_back[:2] -= back * h
+                    path = obstacles.shortest_path(
+                        q[:2],
+                        q_back[:2],
+                        r.footprint_radius,
+                        clearance=need,
+                        resolution=cfg.path_resolution,
+                        extra=[quad],
+                    )
+                    if path is None:
+                        continue
+                    found_path = True
+                    drive_in = self._drive_in(q_back, cand, pre, T_pre)[0] if back else [pre]
+                    head = folded + _drive(r.base, rest, path, cand[2])[1:]
+                    turns = 2 * math.pi * round((head[-1][2] - cand[2]) / (2 * math.pi))
+                    shift = np.r_[0.0, 0.0, turns, np.zeros(len(cand) - 3)]
+                    drive_in = [v + shift for v in drive_in]  # keep phi continuous
+                    tail_end = [*drive_in[1:], *(v + shift for v in going_in)]
+                    # the hand lets go of the handle in the first two poses: fingers at it
+                    d_head = min(
+                        d_in, d_fold, self._store_clearance(head[len(folded) :], task, s_end)
+                    )
+                    unfold_to = np.concatenate((head[-1][:3], drive_in[0][3:]))
+                    for order in _UNFOLD_ORDERS:
+                        tail = _unfold(head[-1], unfold_to, 0.05, order)[1:] + tail_end
+                        d = min(d_head, self._store_clearance(tail, task, s_end))
+                        if best is None or d > best[0]:
+                            best = (d, head + tail, p_w, T_place)
+                        if d >= cfg.store_link_clearance or d_head < cfg.store_link_clearance:
+                            break
+                    if best is not None and best[0] >= cfg.store_link_clearance:
+                        break
+                if not found_path:
+                    why = "no collision-free base path to a pose that reaches the place point"
+                if best is not None and best[0] >= cfg.store_link_clearance:
+                    break
+            if best is not None and best[0] >= cfg.store_link_clearance:
+                break
+        if best is None:
+            return why
+        plan.store_clearance, out, p_w, T_place = best
+        plan.store = [list(map(float, v)) for v in out]
+        plan.place_point = p_w.tolist()
+        plan.T_world_place = T_place.tolist()
+        return None
+
+    def _store_clearance(
+        self, stream: list[FloatArray], task: TaskGeometry, s_end: float, release: int = 0
+    ) -> float:
+        """Smallest distance (m) of the robot's collision shapes over a store ``stream`` to
+        the furniture the model knows (:meth:`TaskGeometry.known_boxes` at ``s_end``); the
+        hand's own shapes are left out of the first ``release`` poses (letting go of the
+        handle).  It stops at the first pose that collides by more than 3 cm (the distance is then
+        not the deepest)."""
+        col = self.collision_model
+        boxes = task.known_boxes(s_end)
+        d = math.inf
+        # from the end (the place pose, deepest in the furniture), stopping at a collision
+        for k in range(len(stream) - 1, -1, -1):
+            d = min(d, col.box_distance(stream[k], boxes, skip_hand=k < release)[0])
+            if d < -0.03:
+                break
+        return d
+
+    @property
+    def collision_model(self) -> RobotCollisionModel:
+        """The robot's URDF collision shapes (built on first use, shared by the planners of
+        one robot)."""
+        col = _COLLISION_MODELS.get(self.robot)
+        if col is None:
+            col = _COLLISION_MODELS[self.robot] = RobotCollisionModel(self.robot)
+        return col
 
     def _place_candidates(
         self,
@@ -1665,6 +1812,11 @@ class Planner:
 # --------------------------------------------------------------------------------------------
 
 
+_COLLISION_MODELS: weakref.WeakKeyDictionary[MobileManipulator, RobotCollisionModel] = (
+    weakref.WeakKeyDictionary()
+)
+
+
 def _carried_bases(q: FloatArray, targets: FloatArray) -> FloatArray:
     """Base poses ``(N, 3)`` (world x, y, heading) that keep the base at ``q`` in its pose
     relative to the hand as the hand goes through ``targets`` ``(N, 4, 4)`` (world,
@@ -1722,6 +1874,27 @@ def _interp(qa: FloatArray, qb: FloatArray, step: float) -> list[FloatArray]:
     d = float(np.max(np.abs(qb - qa))) if len(qa) else 0.0
     n = max(1, int(math.ceil(d / step)))
     return [qa + (qb - qa) * (i / n) for i in range(n + 1)]
+
+
+_UNFOLD_ORDERS = ("together", "proximal", "distal")
+
+
+def _unfold(qa: FloatArray, qb: FloatArray, step: float, order: str) -> list[FloatArray]:
+    """Arm motion from ``qa`` to ``qb`` (same base) in steps of at most ``step``: all joints
+    together (``"together"``, :func:`_interp`), or one arm joint after the other from the
+    shoulder out (``"proximal"``) or from the hand in (``"distal"``) -- other sweeps of the
+    links past the furniture when the straight one in joint space meets it."""
+    if order == "together":
+        return _interp(qa, qb, step)
+    joints = range(3, len(qa)) if order == "proximal" else range(len(qa) - 1, 2, -1)
+    out = [qa.copy()]
+    for j in joints:
+        if abs(qb[j] - out[-1][j]) < 1e-12:
+            continue
+        q_next = out[-1].copy()
+        q_next[j] = qb[j]
+        out += _interp(out[-1], q_next, step)[1:]
+    return out
 
 
 def _drive(base: str, q0: FloatArray, path: FloatArray, heading: float) -> list[FloatArray]:
