@@ -13,8 +13,9 @@ This script finds that minimum (SLSQP from many starts: the rest pose, the plann
 front pose's initial postures, random postures within the limits) on the scenes of
 ``bench_plan.py`` and sets it beside the mean C of the planner and of the plain pseudo-inverse
 from the pose in front.  Collisions and the base's clearance are ignored, which can only lower
-the minimum: it is a lower bound.  "20 % attainable" counts the scenes where the bound is at
-least 20 % below the front pose's mean C.
+the minimum: it is a lower bound.  "-20 % attainable" counts the scenes where the bound is at
+least 20 % below the baseline's mean C (the plain pseudo-inverse from the pose in front, or from
+the planner's own start).
 
     python bench/bench_c_bound.py [--n 20] [--robot bundled|tiago] [--seed 0] [--starts 24]
 """
@@ -98,22 +99,23 @@ def main() -> None:
     manip = Manipulability(robot)
     configs = {
         "planner": PlannerConfig(approach=False, store=False),
+        "pinv": PlannerConfig(null_space=False, approach=False, store=False),
         "pinv_front": PlannerConfig(
             null_space=False, initial="front", approach=False, store=False
         ),
     }
     rows = []
     for ki, kind in enumerate(KINDS):
-        planner_c, front_c, bound_c, init_c = [], [], [], []
-        attainable, below = 0, 0
+        planner_c, pinv_c, front_c, bound_c, init_c = [], [], [], [], []
+        attainable, attainable_pinv, below = 0, 0, 0
         for i in range(args.n):
             sc = random_scene(kind, np.random.default_rng([args.seed, ki, i]), robot)
-            plans = {
-                name: Planner(robot, sc.world_map, cfg).plan(
-                    sc.model, sc.T_world_furniture, sc.q0
+            plans = {}
+            for name, cfg in configs.items():  # pinv starts where the planner starts
+                q_init = plans["planner"].q_init if name == "pinv" else None
+                plans[name] = Planner(robot, sc.world_map, cfg).plan(
+                    sc.model, sc.T_world_furniture, sc.q0, q_init=q_init
                 )
-                for name, cfg in configs.items()
-            }
             if not all(p.manipulability for p in plans.values()):
                 continue
             task = Planner(robot, sc.world_map).task(sc.model, sc.T_world_furniture)
@@ -127,11 +129,14 @@ def main() -> None:
             b, _ = lower_bound(robot, manip, T_grasp, starts)
             mp = plans["planner"].mean_manipulability
             mf = plans["pinv_front"].mean_manipulability
+            mi = plans["pinv"].mean_manipulability
             planner_c.append(mp)
+            pinv_c.append(mi)
             front_c.append(mf)
             bound_c.append(b)
             init_c.append(plans["planner"].manipulability[0])
             attainable += b <= 0.8 * mf
+            attainable_pinv += b <= 0.8 * mi
             below += min(plans["planner"].manipulability) < b - 1e-6  # would break the bound
             print(f"  {kind} {i + 1}/{args.n}", file=sys.stderr, end="\r")
         print(file=sys.stderr)
@@ -142,12 +147,14 @@ def main() -> None:
                 kind,
                 m,
                 statistics.fmean(planner_c),
+                statistics.fmean(pinv_c),
                 statistics.fmean(front_c),
                 statistics.fmean(bound_c),
                 statistics.fmean(init_c),
                 statistics.fmean(ratio) - 1.0,
                 min(ratio) - 1.0,
                 attainable,
+                attainable_pinv,
                 below,
             )
         )
@@ -156,15 +163,16 @@ def main() -> None:
         f"{args.starts} starts per bound\n"
     )
     print(
-        "| kind | scenes | mean C planner | mean C pinv_front | lower bound on mean C "
-        "| planner's initial C | bound vs pinv_front (mean / best scene) "
-        "| scenes where -20 % is attainable | plans below the bound |"
+        "| kind | scenes | mean C planner | mean C pinv (same start) | mean C pinv_front "
+        "| lower bound on mean C | planner's initial C "
+        "| bound vs pinv_front (mean / best scene) "
+        "| scenes where -20 % is attainable vs pinv_front / vs pinv | plans below the bound |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for kind, m, mp, mf, b, c0, r, rmin, att, bel in rows:
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for kind, m, mp, mi, mf, b, c0, r, rmin, att, att_i, bel in rows:
         print(
-            f"| {kind} | {m} | {mp:.3f} | {mf:.3f} | {b:.3f} | {c0:.3f} | "
-            f"{r * 100:+.0f} % / {rmin * 100:+.0f} % | {att}/{m} | {bel} |"
+            f"| {kind} | {m} | {mp:.3f} | {mi:.3f} | {mf:.3f} | {b:.3f} | {c0:.3f} | "
+            f"{r * 100:+.0f} % / {rmin * 100:+.0f} % | {att}/{m} / {att_i}/{m} | {bel} |"
         )
 
 

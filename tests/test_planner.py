@@ -159,7 +159,7 @@ def test_approach_and_store(robot: MobileManipulator, scenes: dict, plans: dict)
         # store: ends with the hand at the place pose, inside the opening
         S = np.asarray(plan.store)
         np.testing.assert_allclose(S[0], plan.poses[-1])
-        assert np.max(np.abs(np.diff(S, axis=0))) <= 0.3  # continuous, heading included
+        assert np.max(np.abs(np.diff(S, axis=0))) <= 0.1 + 1e-9  # continuous, heading included
         T_place = np.asarray(plan.T_world_place)
         T_end = robot.hand_pose(S[-1])
         assert np.linalg.norm(T_end[:3, 3] - T_place[:3, 3]) < 1e-3
@@ -181,12 +181,15 @@ def test_store_keeps_clear_of_the_known_furniture(
         pl = Planner(robot, sc.world_map)
         task = pl.task(sc.model, sc.T_world_furniture)
         boxes = task.known_boxes(plan.openings[-1])
-        # the recorded clearance is what the robot's shapes keep from those boxes
+        # the recorded clearance is what the robot's shapes keep from those boxes once the
+        # hand has let go of the handle (the first 10 cm back)
+        T_end = robot.hand_pose(np.asarray(plan.poses[-1]))
         d = min(
-            pl.collision_model.box_distance(np.asarray(q), boxes, skip_hand=k < 2)[0]
-            for k, q in enumerate(plan.store)
+            pl.collision_model.box_distance(np.asarray(q), boxes)[0]
+            for q in plan.store
+            if np.linalg.norm(robot.hand_pose(np.asarray(q))[:3, 3] - T_end[:3, 3]) > 0.1
         )
-        assert plan.store_clearance == pytest.approx(d, abs=1e-9)
+        assert plan.store_clearance <= d + 1e-9
         assert plan.store_clearance >= PlannerConfig().store_link_clearance
         # and the simulated furniture agrees: no link touches it while storing
         rep = execute(plan, sc.furniture, robot, sc.world_map)

@@ -1484,15 +1484,7 @@ class Planner:
             for back in (cfg.approach_backoff, 0.5 * cfg.approach_backoff, 0.0):
                 cand = q_init.copy()
                 cand[:2] = q_init[:2] - back * h
-                seg = np.linspace(cand[:2], q_init[:2], max(2, int(back / 0.02) + 2))
-                c_seg = (
-                    np.minimum(
-                        obstacles.signed_distance(seg),
-                        convex_signed_distance(seg, np.broadcast_to(quad0, (len(seg), 4, 2)))[0],
-                    )
-                    - r.footprint_radius
-                )
-                if float(np.min(c_seg)) < cfg.clearance_min:
+                if self._segment_clearance(cand, q_init, obstacles, quad0) < cfg.clearance_min:
                     continue
                 drive_in, held = self._drive_in(cand, q_init, pre, T_pre)
                 arm0 = np.concatenate((cand[:3], q0[3:]))
@@ -1565,6 +1557,19 @@ class Planner:
             )
         return stream, clear_min, None
 
+    def _segment_clearance(
+        self, qa: FloatArray, qb: FloatArray, obstacles: Map2D, quad: FloatArray
+    ) -> float:
+        """Smallest platform clearance (m) on the straight drive from ``qa``'s base to
+        ``qb``'s (samples 2 cm apart) to ``obstacles`` and the board footprint ``quad``."""
+        d = float(np.linalg.norm(qb[:2] - qa[:2]))
+        seg = np.linspace(qa[:2], qb[:2], max(2, int(d / 0.02) + 2))
+        sd = np.minimum(
+            obstacles.signed_distance(seg),
+            convex_signed_distance(seg, np.broadcast_to(quad, (len(seg), 4, 2)))[0],
+        )
+        return float(np.min(sd)) - self.robot.footprint_radius
+
     def _drive_in(
         self, q_back: FloatArray, q_init: FloatArray, pre: FloatArray, T_pre: FloatArray
     ) -> tuple[list[FloatArray], bool]:
@@ -1608,14 +1613,18 @@ class Planner:
         places = task.place_targets(s_end, cfg.place_depth)
         if not places:
             return "the opening leaves no room to place an object"
-        # release: back off along the hand's approach axis
+        # release: back off along the hand's approach axis, in Cartesian steps of <= 2 cm
         T_hand = r.hand_pose(q_end)
-        T_rel = T_hand.copy()
-        T_rel[:3, 3] -= cfg.pregrasp * T_hand[:3, 2]
-        sol, ok, _ = r.ik(T_rel, q_end, max_iter=cfg.ik_iters, tol=1e-4)
         stream = [q_end.copy()]
-        if ok:
+        n_rel = max(1, int(math.ceil(cfg.pregrasp / 0.02)))
+        for k in range(1, n_rel + 1):
+            T_rel = T_hand.copy()
+            T_rel[:3, 3] -= cfg.pregrasp * (k / n_rel) * T_hand[:3, 2]
+            sol, ok, _ = r.ik(T_rel, stream[-1], max_iter=cfg.ik_iters, tol=1e-4)
+            if not ok:
+                break
             stream.append(sol)
+        release = len(stream)  # the hand's shapes are at the handle until it has backed off
         q = stream[-1]
         # fold the arm to rest where it let go: the joints together unless that sweeps a
         # link into the open board, then one after the other
@@ -1624,7 +1633,11 @@ class Planner:
         d_fold = -math.inf
         for order in _UNFOLD_ORDERS:
             fold = [*stream, *_unfold(q, rest, 0.05, order)[1:]]
-            d = self._store_clearance(fold, task, s_end, release=2) if r.base != "none" else 0.0
+            d = (
+                self._store_clearance(fold, task, s_end, release=release)
+                if r.base != "none"
+                else 0.0
+            )
             if d > d_fold:
                 folded, d_fold = fold, d
             if d >= cfg.store_link_clearance:
@@ -1638,7 +1651,7 @@ class Planner:
                 q_place = self._arm_ik(T_place, q, [q[3:], r.neutral_arm()])
                 if q_place is not None:
                     out = stream + _interp(stream[-1], q_place, 0.05)[1:]
-                    d = self._store_clearance(out, task, s_end, release=2)
+                    d = self._store_clearance(out, task, s_end, release=release)
                     if best is None or d > best[0]:
                         best = (d, out, p_w, T_place)
                     if d >= cfg.store_link_clearance:
@@ -1685,7 +1698,9 @@ class Planner:
                         resolution=cfg.path_resolution,
                         extra=[quad],
                     )
-                    if path is None:
+                    if path is None or (
+                        back and self._segment_clearance(q_back, cand, obstacles, quad) < need
+                    ):
                         continue
                     found_path = True
                     drive_in = self._drive_in(q_back, cand, pre, T_pre)[0] if back else [pre]
@@ -1693,8 +1708,10 @@ class Planner:
                     turns = 2 * math.pi * round((head[-1][2] - cand[2]) / (2 * math.pi))
                     shift = np.r_[0.0, 0.0, turns, np.zeros(len(cand) - 3)]
                     drive_in = [v + shift for v in drive_in]  # keep phi continuous
-                    tail_end = [*drive_in[1:], *(v + shift for v in going_in)]
-                    # the hand lets go of the handle in the first two poses: fingers at it
+                    tail_end = [drive_in[0]]
+                    for qd in [*drive_in[1:], *(v + shift for v in going_in)]:
+                        tail_end += _interp(tail_end[-1], qd, 0.02)[1:]
+                    tail_end = tail_end[1:]
                     d_head = min(
                         d_in, d_fold, self._store_clearance(head[len(folded) :], task, s_end)
                     )
