@@ -89,17 +89,28 @@ class RobotCollisionModel:
             return False
 
         self.hand = np.array([below(o.parentJoint) for o in self.geom.geometryObjects])
+        self._last_arm: FloatArray | None = None
+        self._last_G = np.zeros((0, 4, 4))
+
+    def placement_array(self, q: FloatArray) -> FloatArray:
+        """``T_world_geometry`` ``(K, 4, 4)`` of every collision shape at configuration ``q``."""
+        arm = np.asarray(q[3:], dtype=np.float64)
+        if self._last_arm is None or not np.array_equal(arm, self._last_arm):
+            qf = self.q_ref.copy()
+            qf[self.idx] = arm
+            full = self.robot.full_model
+            pin.forwardKinematics(full, self.data, qf)
+            pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
+            # in the base frame; a drive with the arm held reuses it
+            self._last_G = np.array([M.homogeneous for M in self.gdata.oMg]).reshape(-1, 4, 4)
+            self._last_arm = arm.copy()
+        c, s = math.cos(q[2]), math.sin(q[2])
+        B = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
+        return B @ self._last_G
 
     def placements(self, q: FloatArray) -> list[FloatArray]:
         """``T_world_geometry`` (4x4) of every collision shape at configuration ``q``."""
-        qf = self.q_ref.copy()
-        qf[self.idx] = q[3:]
-        full = self.robot.full_model
-        pin.forwardKinematics(full, self.data, qf)
-        pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
-        c, s = math.cos(q[2]), math.sin(q[2])
-        B = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
-        return [B @ M.homogeneous for M in self.gdata.oMg]
+        return list(self.placement_array(q))
 
     def box_distance(
         self,
@@ -116,23 +127,29 @@ class RobotCollisionModel:
         fingers) out."""
         if not boxes:
             return reach, None
-        placements = self.placements(q)
-        centers = np.array(
-            [T[:3, :3] @ c + T[:3, 3] for T, c in zip(placements, self.local_centers, strict=True)]
+        placements = self.placement_array(q)
+        centers = (
+            np.einsum("kij,kj->ki", placements[:, :3, :3], self.local_centers)
+            + placements[:, :3, 3]
         )
+        # broad phase, every box at once: bounding spheres against the boxes (box frames)
+        Tb = np.array([b[1] for b in boxes])  # (B, 4, 4)
+        H = np.array([b[2] for b in boxes], dtype=np.float64)  # (B, 3)
+        local = np.abs(
+            np.einsum("kj,bji->bki", centers, Tb[:, :3, :3])
+            - np.einsum("bj,bji->bi", Tb[:, :3, 3], Tb[:, :3, :3])[:, None, :]
+        )
+        gap = np.linalg.norm(np.maximum(0.0, local - H[:, None, :]), axis=2)  # (B, K)
+        near = gap - self.radii[None, :] < reach
+        if skip_hand:
+            near &= ~self.hand[None, :]
         req, res = coal.DistanceRequest(), coal.DistanceResult()
         best, what = reach, None
-        for name, T_box, half in boxes:
-            local = np.abs((centers - T_box[:3, 3]) @ T_box[:3, :3])
-            gap = np.linalg.norm(np.maximum(0.0, local - half), axis=1)
-            near = np.flatnonzero(gap - self.radii < reach)
-            if near.size == 0:
-                continue
+        for b in np.flatnonzero(near.any(axis=1)):
+            name, T_box, half = boxes[b]
             shape = coal.Box(*(2.0 * np.asarray(half, dtype=np.float64)))
             tf_box = coal_transform(T_box)
-            for i in near:
-                if skip_hand and self.hand[i]:
-                    continue
+            for i in np.flatnonzero(near[b]):
                 res.clear()
                 d = coal.distance(
                     self.shapes[i], coal_transform(placements[i]), shape, tf_box, req, res

@@ -192,6 +192,9 @@ class PlannerConfig(BaseModel):
     place_depth: float = Field(0.06, ge=0, description="place point behind the board face")
     place_standoff: float = Field(0.12, ge=0, description="pre-place standoff along the hand")
     place_bearings_deg: tuple[float, ...] = (-30, -15, 0, 15, 30)
+    store_max_candidates: int = Field(
+        12, ge=1, description="place poses whose store streams are checked at most"
+    )
     store_link_clearance: float = Field(
         0.01,
         ge=0,
@@ -1646,7 +1649,10 @@ class Planner:
         need = min(cfg.clearance_min, max(0.0, c_now - 1e-3))
         why = "no collision-free base pose reaches the place point inside the opening"
         best: tuple[float, list[FloatArray], FloatArray, FloatArray] | None = None
+        tried = 0  # place poses whose streams were checked: the search is bounded
         for p_w, T_place in places:
+            if best is not None and tried >= cfg.store_max_candidates:
+                break  # the best so far: it does not keep the clearance (store_clearance)
             if r.base == "none":
                 q_place = self._arm_ik(T_place, q, [q[3:], r.neutral_arm()])
                 if q_place is not None:
@@ -1680,6 +1686,7 @@ class Planner:
                     going_in.append(qk)
                 going_in[-1] = cand.copy()
                 d_in = self._store_clearance(going_in, task, s_end)
+                tried += 1
                 if best is not None and d_in <= best[0]:
                     continue
                 # fold the arm to rest, drive to a pose backed off along the place pose's
