@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import coal
 import numpy as np
@@ -23,12 +24,25 @@ import pinocchio as pin
 
 from imfurn.robot import MobileManipulator, example_robot_data_dir
 
-__all__ = ["Box", "RobotCollisionModel", "coal_transform"]
+__all__ = ["Box", "Obstacle", "RobotCollisionModel", "coal_transform"]
 
 FloatArray = npt.NDArray[np.float64]
 
 Box = tuple[str, FloatArray, FloatArray]
 """``(name, T_world_box (4, 4) at the box's centre, half extents (3,))``."""
+
+
+class Obstacle(NamedTuple):
+    """A coal shape in the world: ``T_world`` its pose, ``lo`` / ``hi`` the corners of its
+    bounding box in its own frame (the broad phase), ``skip_hand`` to leave the hand's shapes
+    out against it (the part the hand grasps)."""
+
+    name: str
+    shape: Any
+    T_world: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    skip_hand: bool = False
 
 
 def coal_transform(T: FloatArray) -> coal.Transform3s:
@@ -112,6 +126,48 @@ class RobotCollisionModel:
         """``T_world_geometry`` (4x4) of every collision shape at configuration ``q``."""
         return list(self.placement_array(q))
 
+    def distance(
+        self, q: FloatArray, objects: Sequence[Obstacle], *, reach: float = 0.05
+    ) -> tuple[float, str | None]:
+        """Smallest distance (m, negative when penetrating) of the robot's shapes at ``q`` to
+        ``objects`` (world) and which pair it is (``"<link> vs <object>"``).  Only pairs whose
+        bounding sphere comes within ``reach`` of the object's box are measured (the broad
+        phase); ``(inf, None)`` when none does."""
+        if not objects:
+            return math.inf, None
+        placements = self.placement_array(q)
+        centers = (
+            np.einsum("kij,kj->ki", placements[:, :3, :3], self.local_centers)
+            + placements[:, :3, 3]
+        )
+        # broad phase, every object at once: bounding spheres against the objects' boxes, in
+        # the objects' frames
+        T = np.array([o.T_world for o in objects])  # (O, 4, 4)
+        lo = np.array([o.lo for o in objects], dtype=np.float64)  # (O, 3)
+        hi = np.array([o.hi for o in objects], dtype=np.float64)
+        local = (
+            np.einsum("kj,oji->oki", centers, T[:, :3, :3])
+            - np.einsum("oj,oji->oi", T[:, :3, 3], T[:, :3, :3])[:, None, :]
+        )
+        out = np.maximum(lo[:, None, :] - local, local - hi[:, None, :])
+        gap = np.linalg.norm(np.maximum(0.0, out), axis=2)  # (O, K)
+        near = gap - self.radii[None, :] < reach
+        skip = np.array([o.skip_hand for o in objects])
+        near[skip] &= ~self.hand[None, :]
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        best, what = math.inf, None
+        for k in np.flatnonzero(near.any(axis=1)):
+            obj = objects[k]
+            tf_obj = coal_transform(obj.T_world)
+            for i in np.flatnonzero(near[k]):
+                res.clear()
+                d = coal.distance(
+                    self.shapes[i], coal_transform(placements[i]), obj.shape, tf_obj, req, res
+                )
+                if d < best:
+                    best, what = d, f"{self.links[i]} vs {obj.name}"
+        return best, what
+
     def box_distance(
         self,
         q: FloatArray,
@@ -120,40 +176,19 @@ class RobotCollisionModel:
         skip_hand: bool = False,
         reach: float = 0.05,
     ) -> tuple[float, str | None]:
-        """Smallest distance (m, negative when penetrating) of the robot's shapes at ``q`` to
-        ``boxes`` (world) and which pair it is (``"<link> vs <box>"``).  Only pairs whose
-        bounding sphere and box come within ``reach`` are measured: a larger distance is
+        """:meth:`distance` to oriented boxes (world), a distance of ``reach`` or more
         reported as ``(reach, None)``.  ``skip_hand`` leaves the hand's own shapes (palm,
         fingers) out."""
-        if not boxes:
-            return reach, None
-        placements = self.placement_array(q)
-        centers = (
-            np.einsum("kij,kj->ki", placements[:, :3, :3], self.local_centers)
-            + placements[:, :3, 3]
-        )
-        # broad phase, every box at once: bounding spheres against the boxes (box frames)
-        Tb = np.array([b[1] for b in boxes])  # (B, 4, 4)
-        H = np.array([b[2] for b in boxes], dtype=np.float64)  # (B, 3)
-        local = np.abs(
-            np.einsum("kj,bji->bki", centers, Tb[:, :3, :3])
-            - np.einsum("bj,bji->bi", Tb[:, :3, 3], Tb[:, :3, :3])[:, None, :]
-        )
-        gap = np.linalg.norm(np.maximum(0.0, local - H[:, None, :]), axis=2)  # (B, K)
-        near = gap - self.radii[None, :] < reach
-        if skip_hand:
-            near &= ~self.hand[None, :]
-        req, res = coal.DistanceRequest(), coal.DistanceResult()
-        best, what = reach, None
-        for b in np.flatnonzero(near.any(axis=1)):
-            name, T_box, half = boxes[b]
-            shape = coal.Box(*(2.0 * np.asarray(half, dtype=np.float64)))
-            tf_box = coal_transform(T_box)
-            for i in np.flatnonzero(near[b]):
-                res.clear()
-                d = coal.distance(
-                    self.shapes[i], coal_transform(placements[i]), shape, tf_box, req, res
-                )
-                if d < best:
-                    best, what = d, f"{self.links[i]} vs {name}"
-        return best, what
+        objects = [
+            Obstacle(
+                name,
+                coal.Box(*(2.0 * np.asarray(half, dtype=np.float64))),
+                T_box,
+                -np.asarray(half, dtype=np.float64),
+                np.asarray(half, dtype=np.float64),
+                skip_hand,
+            )
+            for name, T_box, half in boxes
+        ]
+        d, what = self.distance(q, objects, reach=reach)
+        return (d, what) if d < reach else (reach, None)

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from imfurn.collision import RobotCollisionModel
 from imfurn.plugins import reset_default_registry
+from imfurn.robot import MobileManipulator, bundled_robot_spec
 
 REPO = Path(__file__).resolve().parents[1]
 #: Real data is never copied into the repository: it is read from beside the checkout.
@@ -28,3 +30,15 @@ def _fresh_registry(monkeypatch: pytest.MonkeyPatch):
     reset_default_registry()
     yield
     reset_default_registry()
+
+
+@pytest.fixture(scope="module")
+def robot() -> MobileManipulator:
+    """The bundled robot (a test module may define its own ``robot``)."""
+    return MobileManipulator(bundled_robot_spec())
+
+
+@pytest.fixture(scope="module")
+def col(robot: MobileManipulator) -> RobotCollisionModel:
+    """The collision shapes of ``robot``."""
+    return RobotCollisionModel(robot)

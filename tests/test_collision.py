@@ -3,20 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-
-from imfurn.collision import RobotCollisionModel
-from imfurn.robot import MobileManipulator, bundled_robot_spec
-
-
-@pytest.fixture(scope="module")
-def robot() -> MobileManipulator:
-    return MobileManipulator(bundled_robot_spec())
-
-
-@pytest.fixture(scope="module")
-def col(robot: MobileManipulator) -> RobotCollisionModel:
-    return RobotCollisionModel(robot)
 
 
 def _box_at(p: np.ndarray, half: float) -> tuple[str, np.ndarray, np.ndarray]:

@@ -8,24 +8,13 @@ import pytest
 
 from imfurn.maps import Map2D
 from imfurn.planning import Plan, Planner
-from imfurn.robot import MobileManipulator, bundled_robot_spec
+from imfurn.robot import MobileManipulator
 from imfurn.sim.execute import (
     PlanningScene,
-    RobotCollisionModel,
     execute,
     opening_required,
     random_scene,
 )
-
-
-@pytest.fixture(scope="module")
-def robot() -> MobileManipulator:
-    return MobileManipulator(bundled_robot_spec())
-
-
-@pytest.fixture(scope="module")
-def col(robot: MobileManipulator) -> RobotCollisionModel:
-    return RobotCollisionModel(robot)
 
 
 @pytest.fixture(scope="module")

@@ -1540,8 +1540,7 @@ class Planner:
             # unfold the arm to the drive-in's first posture, then drive in
             qa = np.concatenate((stream[-1][:3], drive_in[0][3:]))
             stream += _unfold(stream[-1], qa, 0.05, order)[1:]
-            for qd in drive_in[1:]:
-                stream += _interp(stream[-1], qd, 0.02)[1:]
+            stream += _chain(stream[-1], drive_in[1:], 0.02)
         else:
             stream += _interp(stream[-1], pre, 0.05)[1:]
         # straight in: Cartesian steps
@@ -1629,26 +1628,28 @@ class Planner:
             stream.append(sol)
         release = len(stream)  # the hand's shapes are at the handle until it has backed off
         q = stream[-1]
-        # fold the arm to rest where it let go: the joints together unless that sweeps a
-        # link into the open board, then one after the other
+        boxes = task.known_boxes(s_end)
+        best: tuple[float, list[FloatArray], FloatArray, FloatArray] | None = None
+
+        def cleared() -> bool:
+            return best is not None and best[0] >= cfg.store_link_clearance
+
         rest = np.concatenate((q[:3], r.neutral_arm()))
         folded: list[FloatArray] = []
         d_fold = -math.inf
-        for order in _UNFOLD_ORDERS:
-            fold = [*stream, *_unfold(q, rest, 0.05, order)[1:]]
-            d = (
-                self._store_clearance(fold, task, s_end, release=release)
-                if r.base != "none"
-                else 0.0
-            )
-            if d > d_fold:
-                folded, d_fold = fold, d
-            if d >= cfg.store_link_clearance:
-                break
+        if r.base != "none":
+            # fold the arm to rest where it let go: the joints together unless that sweeps a
+            # link into the open board, then one after the other
+            for order in _UNFOLD_ORDERS:
+                fold = [*stream, *_unfold(q, rest, 0.05, order)[1:]]
+                d = self._store_clearance(fold, boxes, release=release)
+                if d > d_fold:
+                    folded, d_fold = fold, d
+                if d >= cfg.store_link_clearance:
+                    break
         c_now = float(self.clearance(obstacles, q[None], quad[None])[0])
         need = min(cfg.clearance_min, max(0.0, c_now - 1e-3))
         why = "no collision-free base pose reaches the place point inside the opening"
-        best: tuple[float, list[FloatArray], FloatArray, FloatArray] | None = None
         tried = 0  # place poses whose streams were checked: the search is bounded
         for p_w, T_place in places:
             if best is not None and tried >= cfg.store_max_candidates:
@@ -1657,7 +1658,7 @@ class Planner:
                 q_place = self._arm_ik(T_place, q, [q[3:], r.neutral_arm()])
                 if q_place is not None:
                     out = stream + _interp(stream[-1], q_place, 0.05)[1:]
-                    d = self._store_clearance(out, task, s_end, release=release)
+                    d = self._store_clearance(out, boxes, release=release)
                     if best is None or d > best[0]:
                         best = (d, out, p_w, T_place)
                     if d >= cfg.store_link_clearance:
@@ -1685,7 +1686,8 @@ class Planner:
                     qk, _, _ = r.ik(Tk, qk, max_iter=cfg.ik_iters, tol=1e-5)
                     going_in.append(qk)
                 going_in[-1] = cand.copy()
-                d_in = self._store_clearance(going_in, task, s_end)
+                going_in = _chain(pre, going_in, 0.02)
+                d_in = self._store_clearance(going_in, boxes)
                 tried += 1
                 if best is not None and d_in <= best[0]:
                     continue
@@ -1715,28 +1717,28 @@ class Planner:
                     turns = 2 * math.pi * round((head[-1][2] - cand[2]) / (2 * math.pi))
                     shift = np.r_[0.0, 0.0, turns, np.zeros(len(cand) - 3)]
                     drive_in = [v + shift for v in drive_in]  # keep phi continuous
-                    tail_end = [drive_in[0]]
-                    for qd in [*drive_in[1:], *(v + shift for v in going_in)]:
-                        tail_end += _interp(tail_end[-1], qd, 0.02)[1:]
-                    tail_end = tail_end[1:]
+                    driving_in = _chain(drive_in[0], drive_in[1:], 0.02)
                     d_head = min(
-                        d_in, d_fold, self._store_clearance(head[len(folded) :], task, s_end)
+                        d_in,
+                        d_fold,
+                        self._store_clearance(head[len(folded) :] + driving_in, boxes),
                     )
+                    tail_end = driving_in + [v + shift for v in going_in]
                     unfold_to = np.concatenate((head[-1][:3], drive_in[0][3:]))
                     for order in _UNFOLD_ORDERS:
-                        tail = _unfold(head[-1], unfold_to, 0.05, order)[1:] + tail_end
-                        d = min(d_head, self._store_clearance(tail, task, s_end))
+                        unfolding = _unfold(head[-1], unfold_to, 0.05, order)[1:]
+                        d = min(d_head, self._store_clearance(unfolding, boxes))
                         if best is None or d > best[0]:
-                            best = (d, head + tail, p_w, T_place)
-                        if d >= cfg.store_link_clearance or d_head < cfg.store_link_clearance:
-                            break
-                    if best is not None and best[0] >= cfg.store_link_clearance:
+                            best = (d, head + unfolding + tail_end, p_w, T_place)
+                        if d >= min(cfg.store_link_clearance, d_head):
+                            break  # clear, or as clear as the rest of the stream lets it be
+                    if cleared():
                         break
                 if not found_path:
                     why = "no collision-free base path to a pose that reaches the place point"
-                if best is not None and best[0] >= cfg.store_link_clearance:
+                if cleared():
                     break
-            if best is not None and best[0] >= cfg.store_link_clearance:
+            if cleared():
                 break
         if best is None:
             return why
@@ -1747,15 +1749,14 @@ class Planner:
         return None
 
     def _store_clearance(
-        self, stream: list[FloatArray], task: TaskGeometry, s_end: float, release: int = 0
+        self, stream: list[FloatArray], boxes: list[Box], release: int = 0
     ) -> float:
         """Smallest distance (m) of the robot's collision shapes over a store ``stream`` to
-        the furniture the model knows (:meth:`TaskGeometry.known_boxes` at ``s_end``); the
-        hand's own shapes are left out of the first ``release`` poses (letting go of the
-        handle).  It stops at the first pose that collides by more than 3 cm (the distance is then
-        not the deepest)."""
+        the furniture the model knows (``boxes``, :meth:`TaskGeometry.known_boxes` at the
+        final opening); the hand's own shapes are left out of the first ``release`` poses
+        (letting go of the handle).  It stops at the first pose that collides by more than
+        3 cm (the distance is then not the deepest)."""
         col = self.collision_model
-        boxes = task.known_boxes(s_end)
         d = math.inf
         # from the end (the place pose, deepest in the furniture), stopping at a collision
         for k in range(len(stream) - 1, -1, -1):
@@ -1901,6 +1902,15 @@ def _interp(qa: FloatArray, qb: FloatArray, step: float) -> list[FloatArray]:
 
 
 _UNFOLD_ORDERS = ("together", "proximal", "distal")
+
+
+def _chain(start: FloatArray, waypoints: Sequence[FloatArray], step: float) -> list[FloatArray]:
+    """Joint-space interpolation from ``start`` through each of ``waypoints`` in turn, steps of
+    at most ``step``; ``start`` itself is not included."""
+    out = [start]
+    for qw in waypoints:
+        out += _interp(out[-1], qw, step)[1:]
+    return out[1:]
 
 
 def _unfold(qa: FloatArray, qb: FloatArray, step: float, order: str) -> list[FloatArray]:

@@ -37,7 +37,7 @@ import trimesh
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import ConvexHull
 
-from imfurn.collision import RobotCollisionModel, coal_transform
+from imfurn.collision import Obstacle, RobotCollisionModel
 from imfurn.errors import InputError
 from imfurn.geometry import invert, make_pose
 from imfurn.maps import Map2D
@@ -420,38 +420,16 @@ def _link_distance(
     F = world.furniture
     T_wf = F.T_world_furniture
     M_mov = T_wf @ F.displacement(s)
-    placements = col.placements(q)
-    centers = np.array(
-        [T[:3, :3] @ c + T[:3, 3] for T, c in zip(placements, col.local_centers, strict=True)]
-    )
-    req = coal.DistanceRequest()
-    res = coal.DistanceResult()
-    best, what = math.inf, None
-    broad = 0.05 + margin
-    targets: list[tuple[str, Any, FloatArray, FloatArray, FloatArray, bool]] = []
-    for name, (shape, moving) in world.parts.items():
-        M = M_mov if moving else T_wf
-        targets.append((name, shape, M, world.box_lo[name], world.box_hi[name], moving))
-    for name, shape, lo, hi in world.map_shapes:
-        targets.append((name, shape, np.eye(4), lo, hi, False))
-    for name, shape, M, lo, hi, _moving in targets:
-        # broad phase: bounding spheres against the part's box (in the part's frame)
-        local = (centers - M[:3, 3]) @ M[:3, :3]
-        gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo - local, local - hi)), axis=1)
-        near = np.flatnonzero(gap - col.radii < broad)
-        if near.size == 0:
-            continue
-        tf_part = coal_transform(M)
-        for i in near:
-            if grasped and col.hand[i] and name in world.parts:
-                continue  # the hand is at the handle: grasping, its contact is expected
-            res.clear()
-            d = coal.distance(
-                col.shapes[i], coal_transform(placements[i]), shape, tf_part, req, res
-            )
-            if d < best:
-                best, what = d, f"{col.links[i]} vs {name}"
-    return best, what
+    objects = [
+        Obstacle(
+            name, shape, M_mov if moving else T_wf, world.box_lo[name], world.box_hi[name], grasped
+        )
+        for name, (shape, moving) in world.parts.items()
+    ]
+    objects += [
+        Obstacle(name, shape, np.eye(4), lo, hi) for name, shape, lo, hi in world.map_shapes
+    ]
+    return col.distance(q, objects, reach=0.05 + margin)
 
 
 # --------------------------------------------------------------------------------------------
