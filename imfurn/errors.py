@@ -73,5 +73,12 @@ class PlanningError(ImfurnError):
     """The planner was given inputs it cannot work with (not: a plan that failed)."""
 
 
+class OutputError(ImfurnError, OSError):
+    """An output cannot be written: the path is a folder, lies under a file, or is read-only.
+
+    Nothing is left behind: no half-written file and no temporary file.
+    """
+
+
 class StoreError(ImfurnError):
     """A model store cannot be opened or read: not a store, corrupt, or a missing entry."""

@@ -1151,9 +1151,18 @@ class Planner:
         return self._arm_ik(T_pre, q, [q[3:]]) is not None
 
     def _arm_seeds(self, T: FloatArray, q: FloatArray) -> list[FloatArray]:
-        """Arm seeds for IK near ``T``: a whole-body solution from ``q`` and the rest pose."""
+        """Arm seeds for IK near ``T``: a whole-body solution from ``q``, ``q``'s own arm and
+        the rest pose.
+
+        ``q``'s arm comes before the rest pose: a robot that already holds the grasp (a fixed
+        base started where a mobile plan would stand) must not depend on whether damped least
+        squares from the rest pose happens to land inside the joint limits, which varies with
+        the BLAS kernel and the library versions.
+        """
         r = self.robot
-        seeds = [r.neutral_arm()]
+        seeds = [np.asarray(q[3:], dtype=np.float64).copy()]
+        if not np.allclose(seeds[0], r.neutral_arm()):
+            seeds.append(r.neutral_arm())
         if r.base != "none":
             qs, ok, _ = r.ik(T, q, move_base=True, max_iter=150)
             if ok:
