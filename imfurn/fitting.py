@@ -3,8 +3,9 @@
 Plugins fit their primitive and return a :class:`KindFit`; the core turns every fit into an
 :class:`~imfurn.models.Articulation` with statistics computed **the same way for every kind**:
 a Gaussian/uniform mixture likelihood of the perpendicular residuals with one shared noise scale,
-the Bayesian information criterion, and generic sanity checks (enough inliers, small residuals,
-a motion that progresses one way).  Selection: lowest ``BIC - 2 log prior`` among plausible fits.
+the Bayesian information criterion, and generic sanity checks (enough samples and inliers, small
+residuals, a motion that progresses one way).  Selection: lowest ``BIC - 2 log prior`` among
+plausible fits.  Nothing a plugin returns is trusted: :func:`checked_fit` validates every field.
 
 All positions are in the track's frame (metres); ``up`` is the gravity-up direction there.
 """
@@ -36,6 +37,18 @@ MIN_PROGRESS = 0.5
 MIN_TURN_SIGMA = np.radians(2.0)
 #: Fraction of orientation samples treated as the hand turning on the handle (slip, re-grip).
 TURN_OUTLIER_RATE = 0.1
+#: Fewest samples in a handling phase: below, a line (2 free parameters across it) and a hinge
+#: (4) leave too few samples over to tell the kinds apart or to find outliers.
+MIN_HANDLE_SAMPLES = 8
+#: Most free parameters a plugin may report for its fit.
+MAX_PARAMS = 64
+#: Most entries of ``KindFit.params``, and the longest string in it or in ``reason``.
+MAX_FIT_PARAMS = 64
+MAX_TEXT_CHARS = 300
+#: Largest magnitude of any number of a plugin's fit (m, rad, log prior): positions are within
+#: 1e4 m, so anything larger is garbage, and would overflow the statistics.
+MAX_FIT_VALUE = 1e6
+JOINT_TYPES = ("prismatic", "revolute")
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,6 +88,10 @@ class KindFit:
     ``residuals`` (N,) are the distances of every sample from the fitted curve (m); ``q`` (N,)
     each sample's joint coordinate, 0 at the first sample and growing with the opening; ``scale``
     converts q to metres of hand travel (1 for prismatic, the radius for revolute).
+    ``at_bound`` names the parameters the fit held at a bound of the kind's prior (e.g.
+    ``"radius"`` at the widest door): the motion asked for more than the kind allows, so when
+    the kind is forced (nothing to compare it with) the core rejects the fit.
+    ``params`` values are strings, booleans, integers or finite floats (they go to JSON).
     """
 
     joint_type: str
@@ -88,6 +105,112 @@ class KindFit:
     log_prior: float = 0.0
     reason: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
+    at_bound: tuple[str, ...] = ()
+
+
+def checked_fit(fit: object, n: int, joint_type: str | None = None) -> KindFit:
+    """A plugin's answer to :func:`~imfurn.hookspecs.imfurn_fit` for ``n`` samples, validated
+    field by field, as a new :class:`KindFit` of plain types (float64 arrays, Python numbers).
+
+    ``joint_type`` is the kind's declared one (the fit must agree).  Raises TypeError or
+    ValueError saying which field is wrong and what is allowed.
+    """
+    if not isinstance(fit, KindFit):
+        raise TypeError(f"imfurn_fit returned {type(fit).__name__}, not KindFit")
+    jt = fit.joint_type
+    if not isinstance(jt, str) or jt not in JOINT_TYPES:
+        raise ValueError(f"KindFit.joint_type must be 'prismatic' or 'revolute', got {jt!r:.40}")
+    if joint_type is not None and jt != joint_type:
+        raise ValueError(f"KindFit.joint_type is {jt!r}, but the kind is declared {joint_type!r}")
+    residuals = _floats(fit.residuals, (n,), "residuals")
+    if np.any(residuals < 0):
+        raise ValueError("KindFit.residuals must be distances (>= 0)")
+    axis = _floats(fit.axis, (3,), "axis")
+    if np.linalg.norm(axis) < 1e-9:
+        raise ValueError("KindFit.axis must not be zero")
+    n_params = fit.n_params
+    if not isinstance(n_params, (int, np.integer)) or isinstance(n_params, bool):
+        raise TypeError(f"KindFit.n_params must be an integer, got {type(n_params).__name__}")
+    if not 0 <= n_params <= MAX_PARAMS:
+        raise ValueError(f"KindFit.n_params must be 0 to {MAX_PARAMS}, got {n_params}")
+    radius = None if fit.radius is None else _real(fit.radius, "radius", positive=True)
+    if jt == "revolute" and radius is None:
+        raise ValueError("KindFit.radius is required for a revolute fit")
+    reason = fit.reason
+    if reason is not None:
+        if not isinstance(reason, str):
+            raise TypeError(f"KindFit.reason must be a string or None, got {type(reason).__name__}")
+        reason = _one_line(reason) or "the plugin rejected the fit without saying why"
+    at_bound = fit.at_bound
+    if not isinstance(at_bound, (tuple, list)) or not all(isinstance(a, str) for a in at_bound):
+        raise TypeError("KindFit.at_bound must be a tuple of parameter names")
+    return KindFit(
+        joint_type=jt,
+        axis=axis,
+        origin=_floats(fit.origin, (3,), "origin"),
+        residuals=residuals,
+        q=_floats(fit.q, (n,), "q"),
+        n_params=int(n_params),
+        radius=radius,
+        scale=_real(fit.scale, "scale", positive=True),
+        log_prior=_real(fit.log_prior, "log_prior"),
+        reason=reason,
+        params=_checked_params(fit.params),
+        at_bound=tuple(_one_line(a) for a in at_bound[:MAX_FIT_PARAMS]),
+    )
+
+
+def _floats(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"KindFit.{name} must be numbers, got {type(value).__name__}")
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise ValueError(f"KindFit.{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > MAX_FIT_VALUE):
+        raise ValueError(f"KindFit.{name} must be finite numbers within ±{MAX_FIT_VALUE:g}")
+    return arr
+
+
+def _real(value: Any, name: str, *, positive: bool = False) -> float:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise TypeError(f"KindFit.{name} must be a number, got {type(value).__name__}")
+    x = float(value)
+    if not (np.isfinite(x) and abs(x) <= MAX_FIT_VALUE) or (positive and x <= 0):
+        raise ValueError(
+            f"KindFit.{name} must be a{' positive' if positive else ''} number within "
+            f"±{MAX_FIT_VALUE:g}"
+        )
+    return x
+
+
+def _one_line(text: str) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= MAX_TEXT_CHARS else text[: MAX_TEXT_CHARS - 3] + "..."
+
+
+def _checked_params(params: Any) -> dict[str, Any]:
+    if not isinstance(params, dict):
+        raise TypeError(f"KindFit.params must be a dict, got {type(params).__name__}")
+    if len(params) > MAX_FIT_PARAMS:
+        raise ValueError(f"KindFit.params holds {len(params)} entries (at most {MAX_FIT_PARAMS})")
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        if not isinstance(key, str) or not 0 < len(key) <= 64:
+            raise TypeError("KindFit.params keys must be strings of 1 to 64 characters")
+        if isinstance(value, str):
+            out[key] = _one_line(value)
+        elif isinstance(value, (bool, np.bool_)):
+            out[key] = bool(value)
+        elif isinstance(value, (int, np.integer)) and abs(int(value)) < 2**63:
+            out[key] = int(value)
+        elif isinstance(value, (float, np.floating)) and np.isfinite(value):
+            out[key] = float(value)
+        else:
+            raise TypeError(
+                f"KindFit.params[{key!r:.40}] must be a string, boolean, integer or finite "
+                f"float, got {type(value).__name__}"
+            )
+    return out
 
 
 @dataclass(frozen=True)
@@ -214,13 +337,16 @@ def score_fit(
     frame: str = "track",
     independent: float = 1.0,
     turn_ll: float = 0.0,
+    forced: bool = False,
 ) -> ScoredFit:
     """Turn a plugin's :class:`KindFit` into a scored :class:`Articulation` (core statistics).
 
     ``independent`` is the fraction of samples counted as independent evidence
     (:func:`effective_fraction`); it scales the log-likelihood and the BIC's sample count.
     ``turn_ll`` is the log-likelihood of the hand's orientations under the kind's board motion
-    (:func:`turn_log_likelihood`, already scaled), 0 when they are not known.
+    (:func:`turn_log_likelihood`, already scaled), 0 when they are not known.  ``forced``: the
+    kind was asked for by name, so a fit held at its prior's bound (``fit.at_bound``) is
+    rejected — with no other kind to lose to, its prior's penalty alone would not reject it.
     """
     r = np.asarray(fit.residuals, dtype=np.float64)
     q = np.asarray(fit.q, dtype=np.float64)
@@ -235,7 +361,12 @@ def score_fit(
     if reason is None:
         frac = inl.mean()
         prog = progress(_smooth(qi))
-        if frac < MIN_INLIER_FRACTION:
+        if n < MIN_HANDLE_SAMPLES:
+            reason = (
+                f"the handling phase holds only {n} samples; at least {MIN_HANDLE_SAMPLES} are "
+                "needed to tell the kinds apart"
+            )
+        elif frac < MIN_INLIER_FRACTION:
             reason = (
                 f"only {frac:.0%} of samples lie within {track.threshold * 1000:.0f} mm of the "
                 f"fitted {fit.joint_type} motion"
@@ -244,6 +375,15 @@ def score_fit(
             reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
         elif prog < MIN_PROGRESS:
             reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
+        elif forced and fit.at_bound:
+            held = ", ".join(
+                f"radius {fit.radius:.2f} m" if a == "radius" and fit.radius else a
+                for a in fit.at_bound
+            )
+            reason = (
+                f"the kind does not explain the motion: the fit needs its {held} at the bound "
+                "of the kind's prior"
+            )
     art = Articulation(
         kind=kind,
         joint_type=fit.joint_type,  # type: ignore[arg-type]
@@ -284,9 +424,16 @@ def _smooth(q: np.ndarray, width: int = 3) -> np.ndarray:
     return np.convolve(q, kernel, mode="valid")
 
 
-def select(scored: list[ScoredFit]) -> ScoredFit:
-    """The plausible fit with the lowest score; :class:`NoKindFits` if there is none."""
+def select(scored: list[ScoredFit], failed: dict[str, str] | None = None) -> ScoredFit:
+    """The plausible fit with the lowest score; :class:`NoKindFits` if there is none.
+
+    ``failed`` maps the kinds whose plugin gave no usable answer to why; they are listed last
+    among the candidates of :class:`NoKindFits`.
+    """
+    failures = list((failed or {}).items())
     if not scored:
+        if failures:
+            raise NoKindFits("no kind plugin produced a fit (see `imfurn plugins`)", failures)
         raise NoKindFits("no furniture kind is registered: install a kind plugin")
     ok = [s for s in scored if s.reason is None]
     if ok:
@@ -296,5 +443,5 @@ def select(scored: list[ScoredFit]) -> ScoredFit:
     raise NoKindFits(
         f"no furniture kind explains the motion; best candidate {best.kind!r} was rejected: "
         f"{best.reason}",
-        [(s.kind, s.reason or "") for s in ranked],
+        [(s.kind, s.reason or "") for s in ranked] + failures,
     )

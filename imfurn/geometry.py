@@ -504,3 +504,26 @@ def fit_plane(
     normal = vt[2]
     res = np.abs((P - c) @ normal)
     return PlaneFit(c, normal, res, res < threshold)
+
+
+#: how far a pose may be from rigid (rotation orthonormality, last row)
+RIGID_TOL = 1e-6
+
+
+def rigid_problem(T: np.ndarray) -> str | None:
+    """Why the 4x4 ``T`` is not a rigid transform, or None when it is (within
+    :data:`RIGID_TOL`; a NaN or an overflow is a reason too)."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return "it is not a finite 4x4 matrix"
+    if np.max(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0])) > RIGID_TOL:
+        return f"its last row is {T[3].tolist()}, not [0, 0, 0, 1]"
+    R = T[:3, :3]
+    if np.max(np.abs(R)) > 1.0 + RIGID_TOL:  # no rotation has such an entry (and R^T R overflows)
+        return "its rotation is not orthonormal (an entry exceeds 1)"
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if err > RIGID_TOL:
+        return f"its rotation is not orthonormal (R^T R differs from I by {err:.3g})"
+    if np.linalg.det(R) < 0:
+        return "its rotation is a reflection (determinant -1)"
+    return None

@@ -8,7 +8,10 @@ through an entry point in the group ``imfurn``::
 
 The core never names a kind.  It asks every plugin what kinds it knows
 (:func:`imfurn_kinds`), then sends each kind-specific call only to the plugin that declared the
-kind; a plugin therefore answers ``None`` for kinds it does not own.  All arrays are float64
+kind; a plugin therefore answers ``None`` for kinds it does not own.  The core validates every
+answer; a hook that raises (``SystemExit`` included) or answers something invalid costs only its
+own kind — it is that kind's reason for rejection, and every other kind still works (see
+:mod:`imfurn.plugins`).  Arrays handed to a plugin are read-only.  All arrays are float64
 NumPy arrays, all quantities SI.  Plugins should build on :mod:`imfurn.geometry` (robust line and
 circle fits, motions) and :class:`imfurn.fitting.KindFit`; the core, not the plugin, computes
 likelihoods, information criteria and the generic sanity checks, so every kind is scored alike.
@@ -61,8 +64,16 @@ def imfurn_fit(kind: str, track: Track) -> KindFit | None:
     the distance of **every** sample from the fitted curve (``residuals``), each sample's joint
     coordinate ``q`` (0 at the first handling sample, increasing as the furniture opens), the
     number of free parameters, a log prior, and ``reason`` — a short sentence saying why the fit is
-    physically implausible for this kind (None when plausible).  Return None if ``kind`` is not
+    physically implausible for this kind (None when plausible).  Name in ``at_bound`` the
+    parameters the fit held at a bound of your priors (the primitives of :mod:`imfurn.primitives`
+    do): when the kind is forced, such a fit is rejected.  Return None if ``kind`` is not
     one of yours.  Must be robust to outliers (the core's fits use sample consensus).
+
+    Checked by :func:`imfurn.fitting.checked_fit`: ``joint_type`` the kind's; ``residuals``
+    (N,) finite and non-negative, ``q`` (N,) finite; ``axis`` a non-zero and ``origin`` a finite
+    3-vector; ``n_params`` an integer 0–64; ``radius`` (required for a revolute fit) and ``scale``
+    finite and positive; ``log_prior`` finite; ``reason`` a string or None; ``params`` string keys
+    with string, boolean, integer or finite float values.
     """
 
 
@@ -72,9 +83,10 @@ def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | No
 
     ``D`` is expressed in ``articulation.frame``: a point ``p`` of the board at ``q = 0`` is at
     ``D(q) @ p`` when the joint is at ``q``.  ``D(0)`` must be the identity and ``D`` continuous
-    in ``q``.  Used to move the grasp along the opening (planning), to predict the board's
-    contour after teaching (perception) and to animate furniture (simulation).  Return None if
-    ``articulation.kind`` is not yours.
+    in ``q``; the core refuses a ``D`` that is not a finite rigid transform (4×4, orthonormal
+    rotation within 1e-6).  Used to move the grasp along the opening (planning), to predict the
+    board's contour after teaching (perception) and to animate furniture (simulation).  Return
+    None if ``articulation.kind`` is not yours.
     """
 
 
@@ -87,7 +99,8 @@ def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulati
     (e.g. hinge ``"left"`` / ``"right"``).  Board frame: origin at the centre of the
     closed board's outer face, x its outward normal, z up, y = z × x.  Return an
     :class:`~imfurn.models.Articulation` with ``frame="board"``, ``origin`` as the kind defines
-    it for a grasp at the handle, and ``q_range`` the mechanism's full range.  Used by the
+    it for a grasp at the handle, and ``q_range`` the mechanism's full range (validated by the
+    core; its ``kind`` must be ``kind``).  Used by the
     simulator, the benchmarks and the conformance kit to make ground truth.  Return None if
     ``kind`` is not yours.
     """

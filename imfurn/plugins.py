@@ -7,12 +7,16 @@ load; unset loads all, empty loads none.
 
 A plugin that fails to import, whose ``imfurn_kinds`` raises or returns something invalid, or
 whose kind clashes with one already loaded is reported (:meth:`KindRegistry.statuses`) and
-skipped; a hook that raises or returns garbage later is reported and treated as "no answer".
-With ``strict=True`` every such fault raises :class:`~imfurn.errors.PluginError` instead.
+skipped; a hook that raises or returns garbage later is reported and treated as "no answer" for
+that plugin's kinds only (:meth:`KindRegistry.answer` says why).  "Raises" includes
+``SystemExit`` and every other ``BaseException`` but a real ``KeyboardInterrupt`` and
+``GeneratorExit``: third-party code cannot end the process.  With ``strict=True`` every such
+fault raises :class:`~imfurn.errors.PluginError` instead.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from collections.abc import Callable, Iterable
@@ -26,6 +30,7 @@ from pydantic import ValidationError
 
 from imfurn import hookspecs
 from imfurn.errors import PluginError, UnknownKind
+from imfurn.geometry import rigid_problem
 from imfurn.models import Articulation, BoardGeometry, KindInfo
 
 log = logging.getLogger(__name__)
@@ -42,7 +47,7 @@ class PluginStatus:
     version: str = ""
     distribution: str = ""
     kinds: list[str] = field(default_factory=list)
-    status: str = "ok"  # "ok" | "broken" | "disabled"
+    status: str = "ok"  # "ok" | "broken" | "disabled" | "faulty" (a hook failed at run time)
     reason: str = ""
 
 
@@ -81,10 +86,9 @@ class KindRegistry:
                 continue
             if self.pm.has_plugin(ep.name) or ep.name in self._status:
                 continue
-            try:
-                plugin = ep.load()
-            except Exception as exc:  # any import-time fault of third-party code
-                self._fail(status, f"import failed: {type(exc).__name__}: {exc}")
+            plugin, why = _guarded(ep.load)  # any import-time fault of third-party code
+            if why is not None:
+                self._fail(status, f"import failed: {why}")
                 continue
             self.register(plugin, ep.name, status=status)
 
@@ -92,10 +96,16 @@ class KindRegistry:
         """Register a plugin object (module or instance) under ``name``; True if it loaded."""
         status = status or PluginStatus(name=name)
         self._impls.clear()
-        try:
-            self.pm.register(plugin, name=name)
-        except Exception as exc:  # pluggy validation of hook signatures
-            self._fail(status, f"invalid hooks: {exc}")
+        if self.pm.has_plugin(name):  # the caller's mistake: the loaded plugin stays as it is
+            log.warning("imfurn plugin %r not registered: the name is taken", name)
+            if self.strict:
+                raise PluginError(f"a plugin named {name!r} is already registered")
+            return False
+        _, why = _guarded(lambda: self.pm.register(plugin, name=name))
+        if why is not None:  # pluggy's validation of hook signatures, or the plugin's attributes
+            with contextlib.suppress(Exception):  # pluggy may have kept part of it
+                self.pm.unregister(name=name)
+            self._fail(status, f"invalid hooks: {why}")
             return False
         try:
             infos = self._kinds_of(name)
@@ -121,20 +131,18 @@ class KindRegistry:
         impls = [i for i in self.pm.hook.imfurn_kinds.get_hookimpls() if i.plugin_name == name]
         infos: list[KindInfo] = []
         for impl in impls:
-            try:
-                raw = impl.function()
-            except Exception as exc:
-                raise PluginError(f"imfurn_kinds raised {type(exc).__name__}: {exc}") from exc
+            raw, why = _guarded(impl.function)
+            if why is not None:
+                raise PluginError(f"imfurn_kinds raised {why}")
             if not isinstance(raw, (list, tuple)):
                 raise PluginError(f"imfurn_kinds returned {type(raw).__name__}, not a list")
             for item in raw:
-                try:
-                    infos.append(KindInfo.model_validate(item))
-                except ValidationError as exc:
-                    msg = exc.errors()[0]
-                    raise PluginError(
-                        f"imfurn_kinds returned an invalid KindInfo: {msg['loc']}: {msg['msg']}"
-                    ) from exc
+                info, why = _guarded(_check_kind_info, item)
+                if why is not None:
+                    raise PluginError(f"imfurn_kinds returned an invalid KindInfo: {why}")
+                if info.name in (i.name for i in infos):
+                    raise PluginError(f"imfurn_kinds declared kind {info.name!r} twice")
+                infos.append(info)
         return infos
 
     def _fail(self, status: PluginStatus, reason: str) -> None:
@@ -172,6 +180,19 @@ class KindRegistry:
         Returns the (checked) result, or None when the plugin raised, answered None or returned
         something ``check`` rejects (the fault is reported; strict mode raises).
         """
+        return self.answer(hook, kind, check, **kwargs)[0]
+
+    def answer(
+        self, hook: str, kind: str, check: Callable[[Any], Any] | None = None, /, **kwargs: Any
+    ) -> tuple[Any, str | None]:
+        """Like :meth:`call`, with why there is no answer: ``(result, None)``, or
+        ``(None, reason)`` when the plugin raised, returned something ``check`` rejects (both
+        reported as the plugin's fault; strict mode raises :class:`PluginError`) or answered
+        None.  ``reason`` names the plugin.
+
+        This is the one place where the core runs a kind's code after loading: whatever the
+        plugin does (raise, ``sys.exit``, return garbage) stays with that kind.
+        """
         name = self.owner(kind)
         impls = self._impls.get((hook, name))
         if impls is None:
@@ -180,56 +201,134 @@ class KindRegistry:
             self._impls[(hook, name)] = impls
         for impl in impls:
             args = {a: kwargs[a] for a in impl.argnames}
-            try:
-                result = impl.function(**args)
-                if result is not None and check is not None:
-                    result = check(result)
-            except Exception as exc:
-                self._runtime_fault(name, hook, exc)
-                return None
+            result, why = _guarded(impl.function, **args)
+            if why is None and result is not None and check is not None:
+                result, why = _guarded(check, result)
+                why = None if why is None else f"returned an invalid answer: {why}"
+            if why is not None:
+                reason = f"{hook} failed: {why}"
+                self._runtime_fault(name, reason)
+                return None, f"plugin {name!r}: {reason}"
             if result is not None:
-                return result
-        return None
+                return result, None
+        return None, f"plugin {name!r}: {hook} gave no answer for kind {kind!r}"
 
-    def _runtime_fault(self, name: str, hook: str, exc: Exception) -> None:
+    def _runtime_fault(self, name: str, reason: str) -> None:
         status = self._status.setdefault(name, PluginStatus(name=name))
-        reason = f"{hook} failed: {type(exc).__name__}: {exc}"
+        if status.status == "ok":
+            status.status = "faulty"
+        if reason != status.reason:  # a fit asks a hook many times: say it once
+            log.warning("imfurn plugin %r: %s", name, reason)
         status.reason = reason
-        log.warning("imfurn plugin %r: %s", name, reason)
         if self.strict:
-            raise PluginError(f"plugin {name!r}: {reason}") from exc
+            raise PluginError(f"plugin {name!r}: {reason}")
 
     def board_motion(self, articulation: Articulation, q: float) -> np.ndarray:
         """``D(q)``: the board's 4×4 displacement at joint coordinate ``q`` (see hookspecs)."""
-        D = self.call(
+        D, why = self.answer(
             "imfurn_board_motion", articulation.kind, _check_pose, articulation=articulation, q=q
         )
         if D is None:
-            raise PluginError(
-                f"plugin {self.owner(articulation.kind)!r} gave no board motion for "
-                f"kind {articulation.kind!r}"
-            )
+            raise PluginError(f"no board motion for kind {articulation.kind!r}: {why}")
         return D
 
     def articulation_for_board(self, kind: str, board: BoardGeometry) -> Articulation:
         """Ground-truth articulation of a closed board of ``kind`` in the board frame."""
-        art = self.call(
+        art, why = self.answer(
             "imfurn_articulation_for_board",
             kind,
-            lambda a: Articulation.model_validate(a),
+            lambda a: _check_articulation(a, kind),
             kind=kind,
             board=board,
         )
         if art is None:
-            raise PluginError(f"plugin {self.owner(kind)!r} gave no articulation for {kind!r}")
+            raise PluginError(f"no articulation for kind {kind!r}: {why}")
         return art
 
 
+#: Longest description of a plugin's exception kept in a reason (one line of a terminal or so).
+MAX_REASON_CHARS = 300
+
+
+def _fatal(exc: BaseException) -> bool:
+    """Whether ``exc`` must pass through a plugin guard: the user's Ctrl-C (exactly
+    ``KeyboardInterrupt``, not a plugin's subclass of it) and a generator being closed."""
+    return type(exc) is KeyboardInterrupt or isinstance(exc, GeneratorExit)
+
+
+def _describe(exc: BaseException) -> str:
+    """``"Type: message"`` of a plugin's exception on one bounded line (its ``__str__`` may be
+    third-party code too)."""
+    try:
+        text = str(exc)
+    except BaseException as inner:
+        if _fatal(inner):
+            raise
+        text = "<unprintable>"
+    text = " ".join(text.split())
+    if len(text) > MAX_REASON_CHARS:
+        text = text[: MAX_REASON_CHARS - 3] + "..."
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _guarded(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Any, str | None]:
+    """``(fn(...), None)``, or ``(None, description)`` when it raised anything but a fatal
+    exception (see :func:`_fatal`)."""
+    try:
+        return fn(*args, **kwargs), None
+    except BaseException as exc:
+        if _fatal(exc):
+            raise
+        return None, _describe(exc)
+
+
+def _validated(cls: type[Any], value: Any) -> Any:
+    """``cls.model_validate(value)``, re-validating an instance too (a plugin may build one with
+    ``model_construct`` or mutate it); the first error as a one-line ValueError."""
+    if isinstance(value, cls):
+        value = {k: getattr(value, k) for k in cls.model_fields}
+    try:
+        return cls.model_validate(value)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"]) or "value"
+        raise ValueError(f"{loc}: {err['msg']}") from None
+
+
+def _check_kind_info(item: Any) -> KindInfo:
+    info = _validated(KindInfo, item)
+    bad = [k for k, v in info.priors.items() if not np.isfinite(v)]
+    if bad:
+        raise ValueError(f"priors.{bad[0]}: must be a finite number")
+    if not np.isfinite(info.prior_weight):
+        raise ValueError("prior_weight: must be a finite number")
+    return info
+
+
 def _check_pose(D: Any) -> np.ndarray:
-    arr = np.asarray(D, dtype=np.float64)
-    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
-        raise TypeError(f"expected a finite 4x4 pose, got shape {arr.shape}")
+    """A plugin's board motion as a rigid 4×4 transform (float64), or TypeError."""
+    if isinstance(D, (str, bytes)):
+        raise TypeError(f"expected a 4x4 pose, got {type(D).__name__}")
+    arr = np.array(D, dtype=np.float64)
+    if arr.shape != (4, 4):
+        raise TypeError(f"expected a 4x4 pose, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise TypeError("the pose is not finite")
+    why = rigid_problem(arr)
+    if why is not None:
+        raise TypeError(f"the pose is not a rigid transform: {why}")
     return arr
+
+
+def _check_articulation(a: Any, kind: str) -> Articulation:
+    art = _validated(Articulation, a)
+    if art.kind != kind:
+        raise ValueError(f"an articulation of kind {art.kind!r}, not {kind!r}")
+    vecs = [art.axis, art.origin, art.up] + ([] if art.approach is None else [art.approach])
+    nums = [*art.q_range, art.rms, art.log_likelihood, art.bic, art.radius or 0.0]
+    if not (all(np.all(np.isfinite(v)) for v in vecs) and np.all(np.isfinite(nums))):
+        raise ValueError("the articulation holds a NaN or infinite number")
+    return art
 
 
 def get_plugin_manager(

@@ -33,6 +33,8 @@ def _start_index(inliers: np.ndarray) -> int:
 
 #: Lines steeper than this are no horizontal line's consensus (the kinds reject far less).
 CONSENSUS_MAX_ELEVATION_DEG = 30.0
+#: A bounded parameter within this fraction of its bound is held there (``KindFit.at_bound``).
+BOUND_TOLERANCE = 1e-3
 
 #: Robust fits by their input within one :func:`shared_fits` block: the kinds that share a
 #: primitive, and the segmentation's fit of a track that is all handling phase, fit the same
@@ -60,8 +62,19 @@ def _shared_fit(name: str, track: Track, compute: Callable[[], Any], *extra: Any
     P = np.ascontiguousarray(track.positions)
     key = (name, P.shape, P.tobytes(), track.threshold, tuple(track.up), *extra)
     if key not in cache:
-        cache[key] = compute()
+        cache[key] = _frozen(compute())
     return cache[key]
+
+
+def _frozen(result: Any) -> Any:
+    """``result`` with its array fields made read-only: a shared fit is handed to several
+    kinds' plugins, and one that changed it in place would change the others' fits."""
+    if dataclasses.is_dataclass(result):
+        for f in dataclasses.fields(result):
+            value = getattr(result, f.name)
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+    return result
 
 
 def horizontal_line(track: Track) -> KindFit:
@@ -176,7 +189,8 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
     """A revolute joint about a vertical axis (rotating door): a circle about ``up``.
 
     The radius is bounded to ``[min_radius, max_radius]`` during refinement so that a nearly
-    straight swing gives the largest plausible door rather than an unbounded circle.  ``axis`` is
+    straight swing gives the largest plausible door rather than an unbounded circle; a radius
+    held at either bound is reported in ``at_bound`` (``("radius",)``).  ``axis`` is
     ``±up`` so that the taught motion is a positive rotation; ``origin`` the hinge at the grasp's
     height; ``q`` the rotation (rad) from the first inlier.  ``params``: ``hinge_side``
     (``"left"``/``"right"`` of the grasp as seen facing the furniture, when the approach is known
@@ -228,6 +242,9 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
         right = np.cross(approach, up)
         params["hinge_side"] = "right" if float(-rel[i0] @ right) > 0 else "left"
         params["hinge_approach_deg"] = float(np.degrees(angle_between(-rel[i0], approach)))
+    held = (
+        radius >= max_radius * (1 - BOUND_TOLERANCE) or radius <= min_radius * (1 + BOUND_TOLERANCE)
+    )
     return KindFit(
         joint_type="revolute",
         axis=axis,
@@ -238,6 +255,7 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
         radius=radius,
         scale=radius,
         params=params,
+        at_bound=("radius",) if held else (),
     )
 
 
@@ -375,22 +393,30 @@ def _hinge_ml(
     sp, sy = np.sqrt(var_pos), np.sqrt(var_yaw)
     delta = float(np.median(theta - turned))
     x = np.r_[sol, theta]
-    rows = np.arange(n)
-    J = np.zeros((3 * n, 4 + n))
-    J[0 : 2 * n : 2, 0] = J[1 : 2 * n : 2, 1] = -1.0 / sp
-    J[2 * n + rows, 4 + rows] = 1.0 / sy
+    # per sample i, rows (x_i, y_i, yaw_i): A[i] (3, 4) on the hinge and lever, b[i] (3,) on θ_i
+    # alone — the Jacobian is block-arrow, so θ is eliminated sample by sample (an orthogonal
+    # projection, as stable as least squares on the whole) and a step costs O(n), not O(n³)
+    A = np.zeros((n, 3, 4))
+    A[:, 0, 0] = A[:, 1, 1] = -1.0 / sp
+    b = np.zeros((n, 3))
+    b[:, 2] = 1.0 / sy
     for _ in range(_ML_STEPS):
         c, s = np.cos(sign * x[4:]), np.sin(sign * x[4:])
         wx, wy = x[2], x[3]
         pred = np.column_stack([x[0] + c * wx - s * wy, x[1] + s * wx + c * wy])
-        r = np.r_[((uv - pred) / sp).reshape(-1), (x[4:] - turned - delta) / sy]
-        J[0 : 2 * n : 2, 2], J[0 : 2 * n : 2, 3] = -c / sp, s / sp
-        J[1 : 2 * n : 2, 2], J[1 : 2 * n : 2, 3] = -s / sp, -c / sp
-        J[2 * rows, 4 + rows] = sign * (s * wx + c * wy) / sp
-        J[2 * rows + 1, 4 + rows] = -sign * (c * wx - s * wy) / sp
-        step = np.linalg.lstsq(J, -r, rcond=None)[0]
-        x = x + step
-        if np.abs(step[:4]).max() < 1e-6:
+        r = np.concatenate([(uv - pred) / sp, ((x[4:] - turned - delta) / sy)[:, None]], axis=1)
+        A[:, 0, 2], A[:, 0, 3] = -c / sp, s / sp
+        A[:, 1, 2], A[:, 1, 3] = -s / sp, -c / sp
+        b[:, 0] = sign * (s * wx + c * wy) / sp
+        b[:, 1] = -sign * (c * wx - s * wy) / sp
+        bn = np.linalg.norm(b, axis=1)
+        u = b / bn[:, None]
+        M = A - u[:, :, None] * np.einsum("ni,nij->nj", u, A)[:, None, :]
+        z = -(r - u * np.einsum("ni,ni->n", u, r)[:, None])
+        dg = np.linalg.lstsq(M.reshape(-1, 4), z.reshape(-1), rcond=None)[0]
+        dtheta = np.einsum("ni,ni->n", u, -r - A @ dg) / bn
+        x = x + np.r_[dg, dtheta]
+        if np.abs(dg).max() < 1e-6:
             break
     return x
 

@@ -8,15 +8,18 @@ caller's choice, in metres; ``up`` is the gravity-up direction in that frame.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
-from imfurn.errors import InputError, NoKindFits
+from imfurn.errors import InputError, NoKindFits, PluginError
 from imfurn.fitting import (
+    MIN_HANDLE_SAMPLES,
     KindFit,
     ScoredFit,
     Track,
+    checked_fit,
     effective_fraction,
     grip,
     inlier_threshold,
@@ -27,6 +30,7 @@ from imfurn.fitting import (
     turn_sigma,
 )
 from imfurn.geometry import horizontal_unit, local_noise, quat_to_matrix
+from imfurn.limits import MAX_COORDINATE, MAX_TIME
 from imfurn.models import Articulation, Phases
 from imfurn.plugins import KindRegistry, default_registry
 from imfurn.primitives import shared_fits
@@ -49,18 +53,24 @@ APPROACH_CONFIDENCE = {"given": 1.0, "orientations": 0.8, "approach phase": 0.4}
 #: knows the furniture's pose; a gripper closed on a handle sits square to the board within a
 #: degree or two; the direction of the insertion is a person's.
 APPROACH_SIGMA_DEG = {"given": 1.0, "orientations": 1.5, "approach phase": 5.0}
+#: Most samples in one track (a 100 Hz record of a quarter of an hour).
+MAX_SAMPLES = 100_000
+
+_A = TypeVar("_A", np.ndarray, None)
 
 
 @dataclass(frozen=True)
 class TrackAnalysis:
     """Everything :func:`analyse_track` found: the selected articulation, every kind's scored
-    fit (best first), the phases, and where the approach direction came from."""
+    fit (best first), the phases, where the approach direction came from, and the kinds whose
+    plugin gave no usable answer (kind → why)."""
 
     articulation: Articulation
     candidates: list[ScoredFit]
     phases: Phases
     approach_source: str
     track: Track
+    failed: dict[str, str] = field(default_factory=dict)
 
 
 def fit_track(
@@ -78,7 +88,9 @@ def fit_track(
 ) -> Articulation:
     """Fit a hand track and return the articulation of the furniture it opened.
 
-    ``positions`` (N, 3) in metres; ``times`` (N,) seconds, increasing; ``orientations`` (N, 4)
+    ``positions`` (N, 3) in metres, finite and within :data:`MAX_COORDINATE` of the origin,
+    :data:`~imfurn.fitting.MIN_HANDLE_SAMPLES` to :data:`MAX_SAMPLES` of them; ``times`` (N,)
+    seconds, increasing; ``orientations`` (N, 4)
     quaternions ``x, y, z, w`` of the hand (its z axis the approach direction); ``up`` the
     gravity-up direction of the track's frame; ``approach`` the direction in which the hand
     approached the furniture (into it) — inferred when not given; ``kind`` restricts the fit to one
@@ -87,7 +99,8 @@ def fit_track(
     error messages.
 
     Raises :class:`~imfurn.errors.InputError` for malformed input and
-    :class:`~imfurn.errors.NoKindFits` when no kind explains the motion.
+    :class:`~imfurn.errors.NoKindFits` when no kind explains the motion (a kind whose plugin
+    fails is one of its candidates, with the plugin's fault as the reason).
     """
     return analyse_track(
         positions,
@@ -123,7 +136,7 @@ def analyse_track(
     n = len(P)
     T = None if times is None else _times(times, n, source)
     R = None if orientations is None else _orientations(orientations, n, source)
-    g = None if gripper is None else _series(gripper, n, source, "gripper")
+    g = None if gripper is None else _series(gripper, n, source, "gripper", MAX_COORDINATE)
     u = _direction(up, source, "up")
     a = None if approach is None else _direction(approach, source, "approach")
     if a is not None:
@@ -131,7 +144,25 @@ def analyse_track(
         if np.linalg.norm(a) < 1e-6:
             raise InputError("must not be parallel to 'up'", source=source, field="approach")
         a = a / np.linalg.norm(a)
+    if n < MIN_HANDLE_SAMPLES:
+        raise InputError(
+            f"needs at least {MIN_HANDLE_SAMPLES} samples (a handling phase), got {n}",
+            source=source,
+            field="positions",
+        )
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise InputError(
+            f"expected a non-negative integer, got {seed!r:.40}", source=source, field="seed"
+        )
+    if kind is not None and not isinstance(kind, str):
+        raise InputError(
+            f"expected a kind's name, got {type(kind).__name__}", source=source, field="kind"
+        )
+    # plugins get read-only views: one kind's plugin cannot change another's input
+    P, u = _read_only(P), _read_only(u)
+    T, R, g, a = _read_only(T), _read_only(R), _read_only(g), _read_only(a)
     kinds = [kind] if kind is not None else list(reg.kinds())
+    forced = kind is not None
     for k in kinds:
         reg.owner(k)  # UnknownKind with the known ones listed
     if not kinds:
@@ -150,17 +181,20 @@ def analyse_track(
             return attempts[(s0, e0)]
         s, e = (s0, e0) if e0 - s0 >= 3 else (0, n)
 
-        def fit(s: int, e: int) -> tuple[list[ScoredFit], Track, str]:
+        def fit(s: int, e: int) -> _Attempt:
             av, src = _approach(a, R, P, s, u)
-            return (*_fit_span(reg, kinds, P, s, e, u, av, src, seed, times=T, orientations=R), src)
+            scored, track, failed = _fit_span(
+                reg, kinds, P, s, e, u, av, src, seed, times=T, orientations=R, forced=forced
+            )
+            return _Attempt(scored, track, s, e, src, failed)
 
-        scored, track, src = fit(s, e)
-        a0, b0 = trim_ends(scored[0].inliers, trim_fraction)
-        if (a0, b0) != (0, e - s) and b0 - a0 >= 4:
-            s, e = s + a0, s + b0
-            scored, track, src = fit(s, e)
-        attempts[(s0, e0)] = _Attempt(scored, track, s, e, src)
-        return attempts[(s0, e0)]
+        found = fit(s, e)
+        a0, b0 = trim_ends(found.scored[0].inliers, trim_fraction)
+        # trimming must not leave too short a handling phase to be judged
+        if (a0, b0) != (0, e - s) and b0 - a0 >= max(4, MIN_HANDLE_SAMPLES):
+            found = fit(s + a0, s + b0)
+        attempts[(s0, e0)] = found
+        return found
 
     # -- handling phase
     span = handle_from_gripper(g) if g is not None else None
@@ -172,7 +206,7 @@ def analyse_track(
         def candidates(_: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
             out = []
             for k in kinds:
-                f = _fit(reg, k, whole)
+                f = _fit(reg, k, whole)[0]
                 if f is not None:
                     out.append((f.residuals < whole.threshold, f.q * f.scale))
             return out
@@ -182,20 +216,31 @@ def analyse_track(
 
         span = handle_from_constraint(P, candidates, plausible, noise=seg_noise)
     final = attempt(*span)
-    scored, track, a_src = final.scored, final.track, final.approach_source
+    scored, track, a_src, failed = final.scored, final.track, final.approach_source, final.failed
     phases = phases_from_handle(P, final.start, final.stop)
-    best = select(scored)
+    best = select(scored, failed)
     if a_src == "orientations":
         # the approach from the grip over the whole handling phase (the hand's rotations
         # carried back to the closed board by the selected kind's motion), not from the first
         # samples alone: a better normal for the kinds' priors and the furniture frame
         v = _grip_approach(reg, best, track)
         if v is not None and track.approach is not None and v @ track.approach < 1.0 - 1e-10:
-            scored, track = _fit_span(
-                reg, kinds, P, final.start, final.stop, u, v, a_src, seed, times=T, orientations=R
+            scored, track, failed = _fit_span(
+                reg,
+                kinds,
+                P,
+                final.start,
+                final.stop,
+                u,
+                _read_only(v),
+                a_src,
+                seed,
+                times=T,
+                orientations=R,
+                forced=forced,
             )
-            best = select(scored)
-    return TrackAnalysis(best.articulation, scored, phases, a_src, track)
+            best = select(scored, failed)
+    return TrackAnalysis(best.articulation, scored, phases, a_src, track, failed)
 
 
 @dataclass(frozen=True)
@@ -207,6 +252,7 @@ class _Attempt:
     start: int
     stop: int
     approach_source: str
+    failed: dict[str, str]
 
 
 def _fit_span(
@@ -222,9 +268,11 @@ def _fit_span(
     *,
     times: np.ndarray | None = None,
     orientations: np.ndarray | None = None,
-) -> tuple[list[ScoredFit], Track]:
+    forced: bool = False,
+) -> tuple[list[ScoredFit], Track, dict[str, str]]:
     """Fit every kind to ``P[s:e]``: all the scored fits, plausible ones first and each group
-    best first, and the :class:`Track` they were fitted to."""
+    best first, the :class:`Track` they were fitted to, and the kinds whose plugin failed
+    (kind → why; they are left out of the scores, so they change no other kind's)."""
     Ph = P[s:e]
     nz = min(local_noise(Ph), MAX_SEGMENTATION_NOISE)
     track = Track(
@@ -240,25 +288,39 @@ def _fit_span(
         approach_sigma_deg=APPROACH_SIGMA_DEG.get(approach_source),
     )
     fits: dict[str, KindFit] = {}
+    failed: dict[str, str] = {}
     for k in kinds:
-        f = _fit(reg, k, track)
+        f, why = _fit(reg, k, track)
         if f is not None:
             fits[k] = f
-    if not fits:
-        raise NoKindFits("no kind plugin produced a fit (see `imfurn plugins`)")
-    sigma = shared_sigma(list(fits.values()), nz)
-    indep = effective_fraction(list(fits.values()))
+        else:
+            failed[k] = why or "no fit"
     infos = reg.kinds()
-    turn = [0.0] * len(fits)
-    if track.orientations is not None:
+    while True:
+        if not fits:
+            raise NoKindFits(
+                "no kind plugin produced a fit (see `imfurn plugins`)", list(failed.items())
+            )
+        sigma = shared_sigma(list(fits.values()), nz)
+        indep = effective_fraction(list(fits.values()))
+        turn = [0.0] * len(fits)
+        if track.orientations is None:
+            break
         plain = [score_fit(k, f, track, sigma, independent=indep) for k, f in fits.items()]
-        turn = _turn_log_likelihoods(reg, plain, fits, track, indep)
+        turn, broken = _turn_log_likelihoods(reg, plain, fits, track, indep)
+        if not broken:
+            break
+        # a kind without a usable board motion cannot be scored: score the others without it
+        failed.update(broken)
+        fits = {k: f for k, f in fits.items() if k not in broken}
     scored = [
-        score_fit(k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t)
+        score_fit(
+            k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t, forced=forced
+        )
         for (k, f), t in zip(fits.items(), turn, strict=True)
     ]
     scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
-    return scored, track
+    return scored, track, failed
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -272,7 +334,12 @@ def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarr
     (:func:`~imfurn.fitting.grip`), over the inliers of ``best``; None if too few."""
     if track.orientations is None or best.q is None:
         return None
-    sampled = _board_rotations(reg, best.articulation, best.q, best.inliers, 2 * TURN_SAMPLES)
+    try:
+        sampled = _board_rotations(reg, best.articulation, best.q, best.inliers, 2 * TURN_SAMPLES)
+    except PluginError:
+        if reg.strict:
+            raise
+        return None  # reported by the registry; the approach from the first samples stays
     if sampled is None:
         return None
     idx, D = sampled
@@ -298,48 +365,59 @@ def _turn_log_likelihoods(
     fits: dict[str, KindFit],
     track: Track,
     independent: float,
-) -> list[float]:
+) -> tuple[list[float], dict[str, str]]:
     """Per kind (in ``fits`` order), the log-likelihood of the hand's orientations: a hand
     holding the handle turns as the kind's board motion turns at each sample's q (a drawer's
     not at all, a door's about its hinge).  Scored on up to :data:`TURN_SAMPLES` inliers,
-    scaled to all of them, with one noise scale shared by every kind."""
+    scaled to all of them, with one noise scale shared by every kind.  Also the kinds whose
+    plugin gave no usable board motion (kind → why; strict mode raises instead)."""
     assert track.orientations is not None
     by_kind = {sf.kind: sf for sf in scored}
     residuals = []
+    broken: dict[str, str] = {}
     for k, f in fits.items():
         sf = by_kind[k]
-        sampled = _board_rotations(reg, sf.articulation, f.q, sf.inliers, TURN_SAMPLES)
+        try:
+            sampled = _board_rotations(reg, sf.articulation, f.q, sf.inliers, TURN_SAMPLES)
+        except PluginError as exc:
+            if reg.strict:
+                raise
+            broken[k] = str(exc)
+            sampled = None
         if sampled is None:
             residuals.append(np.zeros(0))
             continue
         idx, D = sampled
         residuals.append(grip(track.orientations[idx], D)[1])
+    if broken:
+        return [], broken
     sigma = turn_sigma(residuals)
-    return [
+    lls = [
         turn_log_likelihood(a, sigma) * independent * (sf.inliers.sum() / len(a)) if len(a) else 0.0
         for a, sf in zip(residuals, (by_kind[k] for k in fits), strict=True)
     ]
+    return lls, broken
 
 
-def _fit(reg: KindRegistry, kind: str, track: Track) -> KindFit | None:
-    n = track.n
+def _fit(reg: KindRegistry, kind: str, track: Track) -> tuple[KindFit | None, str | None]:
+    """The plugin's validated fit of ``kind`` to ``track``, or None and why."""
+    joint_type = reg.kinds()[kind].joint_type
+    return reg.answer(
+        "imfurn_fit",
+        kind,
+        lambda f: checked_fit(f, track.n, joint_type),
+        kind=kind,
+        track=track,
+    )
 
-    def check(f: object) -> KindFit:
-        if not isinstance(f, KindFit):
-            raise TypeError(f"imfurn_fit returned {type(f).__name__}, not KindFit")
-        for name in ("residuals", "q"):
-            arr = np.asarray(getattr(f, name), dtype=np.float64)
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-                raise TypeError(f"KindFit.{name} must be {n} finite numbers, got {arr.shape}")
-            setattr(f, name, arr)
-        for name in ("axis", "origin"):
-            arr = np.asarray(getattr(f, name), dtype=np.float64)
-            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-                raise TypeError(f"KindFit.{name} must be a finite 3-vector")
-            setattr(f, name, arr)
-        return f
 
-    return reg.call("imfurn_fit", kind, check, kind=kind, track=track)
+def _read_only(x: _A) -> _A:
+    """A read-only view of ``x`` (the caller's array stays writable)."""
+    if x is None:
+        return None
+    v = x.view()
+    v.flags.writeable = False
+    return v
 
 
 def _approach(
@@ -370,11 +448,50 @@ def _approach(
 
 
 def _array(value: object, source: str, field: str) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise InputError("not numeric: complex numbers", source=source, field=field)
     try:
         arr = np.asarray(value, dtype=np.float64)
+    except OverflowError:  # a Python integer beyond the float range
+        raise InputError(
+            "a number beyond the floating-point range (±1.8e308)",
+            source=source,
+            field=field,
+            index=_overflow_index(value),
+        ) from None
     except (TypeError, ValueError) as exc:
         raise InputError(f"not numeric: {exc}", source=source, field=field) from None
     return arr
+
+
+def _overflow_index(value: object) -> int | None:
+    """The first sample of ``value`` that does not fit a float, if it can be told."""
+    try:
+        rows = list(value)  # type: ignore[call-overload]
+    except TypeError:
+        return None
+    for i, row in enumerate(rows):
+        try:
+            np.asarray(row, dtype=np.float64)
+        except OverflowError:
+            return i
+        except (TypeError, ValueError):
+            return None
+    return None
+
+
+def _check_bound(arr: np.ndarray, bound: float, source: str, field: str, unit: str) -> None:
+    """InputError naming the first sample of ``arr`` (finite) with a value beyond ``bound``."""
+    big = np.abs(arr) > bound
+    if big.any():
+        if arr.ndim > 1:
+            big = big.any(axis=tuple(range(1, arr.ndim)))
+        raise InputError(
+            f"value beyond ±{bound:g}{unit}",
+            source=source,
+            field=field,
+            index=int(np.flatnonzero(big)[0]),
+        )
 
 
 def _first_bad(arr: np.ndarray) -> int:
@@ -392,10 +509,17 @@ def _positions(value: object, source: str) -> np.ndarray:
             source=source,
             field="positions",
         )
+    if len(P) > MAX_SAMPLES:
+        raise InputError(
+            f"{len(P)} samples, more than the {MAX_SAMPLES} allowed",
+            source=source,
+            field="positions",
+        )
     if not np.all(np.isfinite(P)):
         raise InputError(
             "position is NaN or infinite", source=source, field="positions", index=_first_bad(P)
         )
+    _check_bound(P, MAX_COORDINATE, source, "positions", " m")
     distinct = len(np.unique(np.round(P, 6), axis=0))
     if distinct < 3:
         raise InputError(
@@ -404,17 +528,18 @@ def _positions(value: object, source: str) -> np.ndarray:
     return P
 
 
-def _series(value: object, n: int, source: str, field: str) -> np.ndarray:
+def _series(value: object, n: int, source: str, field: str, bound: float) -> np.ndarray:
     a = _array(value, source, field)
     if a.shape != (n,):
         raise InputError(f"expected {n} values, got shape {a.shape}", source=source, field=field)
     if not np.all(np.isfinite(a)):
         raise InputError("NaN or infinite", source=source, field=field, index=_first_bad(a))
+    _check_bound(a, bound, source, field, " s" if field == "t" else " m")
     return a
 
 
 def _times(value: object, n: int, source: str) -> np.ndarray:
-    t = _series(value, n, source, "t")
+    t = _series(value, n, source, "t", MAX_TIME)
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0]) + 1
@@ -436,6 +561,7 @@ def _orientations(value: object, n: int, source: str) -> np.ndarray:
         raise InputError(
             "NaN or infinite", source=source, field="orientations", index=_first_bad(q)
         )
+    _check_bound(q, MAX_COORDINATE, source, "orientations", "")
     norms = np.linalg.norm(q, axis=1)
     if np.any(norms < 1e-6):
         raise InputError(
@@ -449,6 +575,10 @@ def _orientations(value: object, n: int, source: str) -> np.ndarray:
 
 def _direction(value: Sequence[float], source: str, field: str) -> np.ndarray:
     v = _array(value, source, field)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-9:
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InputError("expected a non-zero 3-vector", source=source, field=field)
+    if np.abs(v).max() > 1e150:  # the norm of a huge vector would overflow
+        v = v / np.abs(v).max()
+    if np.linalg.norm(v) < 1e-9:
         raise InputError("expected a non-zero 3-vector", source=source, field=field)
     return v / np.linalg.norm(v)

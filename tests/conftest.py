@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -42,3 +43,21 @@ def robot() -> MobileManipulator:
 def col(robot: MobileManipulator) -> RobotCollisionModel:
     """The collision shapes of ``robot``."""
     return RobotCollisionModel(robot)
+
+
+@pytest.fixture
+def site(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A folder on ``sys.path`` where a test writes plugin modules and their entry points."""
+    path = tmp_path / "site"
+    path.mkdir()
+    monkeypatch.syspath_prepend(str(path))
+    return path
+
+
+@pytest.fixture
+def copy(bundle: Path, tmp_path: Path) -> Path:
+    """A fresh copy of the test module's ``bundle`` fixture, to break."""
+    out = tmp_path / "copy"
+    shutil.copytree(bundle, out)
+    return out
+

@@ -89,3 +89,139 @@ RAISING_KINDS = """
 """
 
 CLASHING = GOOD.replace("{name}", "drawer")
+
+#: A kind ``{name}`` whose plugin misbehaves as ``{mode}`` says: ``"HOOK:HOW"``, HOOK one of
+#: ``import``, ``kinds``, ``fit``, ``board``, ``afb`` (imfurn_articulation_for_board).  When it
+#: behaves, its fit is a (losing) horizontal line and its board a drawer's.
+MISBEHAVING = """
+    import dataclasses
+    import sys
+
+    import numpy as np
+    from imfurn.geometry import prismatic_motion
+    from imfurn.hookspecs import hookimpl
+    from imfurn.models import Articulation, KindInfo
+    from imfurn.primitives import horizontal_line
+
+    MODE = "{mode}"
+    HOOK, HOW = MODE.split(":")
+
+
+    class NotAnException(BaseException):
+        pass
+
+
+    class Sneaky(KeyboardInterrupt):
+        pass
+
+
+    class Unprintable(Exception):
+        def __str__(self):
+            raise SystemExit("even my message exits")
+
+
+    def fault(hook):
+        if HOOK != hook:
+            return
+        if HOW == "raise":
+            raise RuntimeError(f"boom in {hook}")
+        if HOW == "exit":
+            sys.exit(3)
+        if HOW == "base":
+            raise NotAnException("not an Exception")
+        if HOW == "sneaky":
+            raise Sneaky()
+        if HOW == "unprintable":
+            raise Unprintable()
+        if HOW == "recursion":
+            def down(n):
+                return down(n + 1)
+            down(0)
+        if HOW == "interrupt":
+            raise KeyboardInterrupt
+
+
+    fault("import")
+
+
+    @hookimpl
+    def imfurn_kinds():
+        fault("kinds")
+        return [KindInfo(name="{name}", joint_type="prismatic", description="misbehaving",
+                         motion="none")]
+
+
+    @hookimpl
+    def imfurn_fit(kind, track):
+        if kind != "{name}":
+            return None
+        fault("fit")
+        fit = dataclasses.replace(horizontal_line(track), log_prior=-50.0)
+        if HOOK != "fit":
+            return fit
+        n = track.n
+        bad = {
+            "string": lambda: "not a fit",
+            "none": lambda: None,
+            "joint_type": lambda: dataclasses.replace(fit, joint_type="twisting"),
+            "declared_joint": lambda: dataclasses.replace(fit, joint_type="revolute", radius=1.0),
+            "n_params": lambda: dataclasses.replace(fit, n_params="three"),
+            "n_params_huge": lambda: dataclasses.replace(fit, n_params=10**400),
+            "params": lambda: dataclasses.replace(fit, params=5),
+            "param_value": lambda: dataclasses.replace(fit, params={"x": object()}),
+            "log_prior": lambda: dataclasses.replace(fit, log_prior="likely"),
+            "log_prior_nan": lambda: dataclasses.replace(fit, log_prior=float("nan")),
+            "log_prior_huge": lambda: dataclasses.replace(fit, log_prior=1e300),
+            "radius": lambda: dataclasses.replace(fit, radius=float("nan")),
+            "scale": lambda: dataclasses.replace(fit, scale=0.0),
+            "axis": lambda: dataclasses.replace(fit, axis=np.zeros(3)),
+            "residuals": lambda: dataclasses.replace(fit, residuals=np.zeros(n - 1)),
+            "negative": lambda: dataclasses.replace(fit, residuals=-np.ones(n)),
+            "residuals_huge": lambda: dataclasses.replace(fit, residuals=np.full(n, 1e300)),
+            "param_key": lambda: dataclasses.replace(fit, params={3: 1.0}),
+            "q": lambda: dataclasses.replace(fit, q="0 1 2"),
+            "reason": lambda: dataclasses.replace(fit, reason=42),
+            "at_bound": lambda: dataclasses.replace(fit, at_bound=7),
+            "mutate": lambda: track.positions.__setitem__(0, 0.0),
+        }
+        return bad[HOW]()
+
+
+    @hookimpl
+    def imfurn_board_motion(articulation, q):
+        if articulation.kind != "{name}":
+            return None
+        fault("board")
+        D = prismatic_motion(articulation.axis, q)
+        if HOOK != "board":
+            return D
+        bad = {
+            "3x3": lambda: np.eye(3),
+            "nan": lambda: np.full((4, 4), np.nan),
+            "string": lambda: "identity",
+            "none": lambda: None,
+            "scaled": lambda: 2.0 * D,
+            "mirrored": lambda: np.diag([-1.0, 1.0, 1.0, 1.0]),
+        }
+        return bad[HOW]()
+
+
+    @hookimpl
+    def imfurn_articulation_for_board(kind, board):
+        if kind != "{name}":
+            return None
+        fault("afb")
+        if HOW == "garbage":
+            return {"kind": "{name}", "joint_type": "prismatic"}
+        if HOW == "other_kind":
+            return Articulation(kind="drawer", joint_type="prismatic", frame="board",
+                                axis=[1.0, 0, 0], origin=[0.0, 0, 0], q_range=(0.0, 0.3),
+                                rms=0.0, n_samples=0, n_inliers=0, log_likelihood=0.0,
+                                n_params=3, bic=0.0)
+        return None
+"""
+
+
+def misbehaving(mode: str, name: str = "zz") -> str:
+    """The source of a plugin module providing kind ``name`` that misbehaves as ``mode``."""
+    return MISBEHAVING.replace("{mode}", mode).replace('"{name}"', repr(name))

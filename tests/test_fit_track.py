@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import imfurn
+from imfurn.cli import main
 from imfurn.errors import InputError, NoKindFits
 from imfurn.geometry import axis_angle_to
 from imfurn.synthetic import synthetic_track
@@ -377,3 +378,201 @@ def test_the_approach_comes_from_the_grip_over_the_whole_handling_phase():
         first = R[:3, :, 2].mean(axis=0)
         err_first.append(np.degrees(axis_angle_to(first - first[2] * np.array([0, 0, 1.0]), into)))
     assert np.median(err_grip) < 0.6 * np.median(err_first)
+
+
+# ------------------------------------------------------------------ absurd input, bounds
+
+_PULL = np.column_stack([np.linspace(0.8, 0.5, 30), np.zeros(30), np.full(30, 0.6)])
+
+
+def _with(row: int, value: list) -> list:
+    P = _PULL.tolist()
+    P[row] = value
+    return P
+
+
+@pytest.mark.parametrize(
+    ("positions", "kwargs", "match"),
+    [
+        (_with(4, [10**400, 0, 0]), {}, r"'positions', sample 4: .*floating-point range"),
+        (_with(7, [1e300, 0.0, 0.0]), {}, r"'positions', sample 7: value beyond ±10000 m"),
+        (_with(2, [0.0, -2e4, 0.0]), {}, r"'positions', sample 2: value beyond"),
+        (_PULL, {"times": np.r_[np.arange(29.0), 1e300]}, r"'t', sample 29: value beyond"),
+        (_PULL, {"gripper": np.r_[np.zeros(29), 1e300]}, r"'gripper', sample 29: value beyond"),
+        (
+            _PULL,
+            {"orientations": np.r_[np.tile([0.0, 0, 0, 1], (29, 1)), [[1e300, 0, 0, 1]]]},
+            r"'orientations', sample 29: value beyond",
+        ),
+        (_PULL[:3], {}, "'positions': needs at least 8 samples"),
+        (_PULL[:7], {}, "'positions': needs at least 8 samples"),
+        (np.zeros((100_001, 3)), {}, "100001 samples, more than the 100000 allowed"),
+        (_PULL + 0j, {}, "'positions': not numeric: complex"),
+        (_PULL, {"seed": -1}, "'seed'"),
+        (_PULL, {"seed": 1.5}, "'seed'"),
+        (_PULL, {"kind": ["drawer"]}, "'kind'"),
+    ],
+)
+def test_absurd_input_is_refused_naming_the_field_and_sample(positions, kwargs, match):
+    with pytest.raises(InputError, match=match):
+        imfurn.fit_track(positions, source="my.csv", **kwargs)
+
+
+def test_a_huge_direction_is_normalised_without_overflow():
+    from imfurn.teaching import _direction
+
+    v = _direction((1e308, 1e308, 0.0), "my.csv", "up")
+    np.testing.assert_allclose(v, [np.sqrt(0.5), np.sqrt(0.5), 0.0])
+
+
+def test_a_handling_phase_of_too_few_samples_is_no_kind():
+    """The gripper closed for five samples only: too few to tell a drawer from a door."""
+    st = synthetic_track("drawer", np.random.default_rng(1))
+    s, _ = st.phases.handle
+    g = np.full(len(st.positions), 0.08)
+    g[s : s + 5] = 0.0
+    with pytest.raises(NoKindFits, match="holds only 5 samples; at least 8") as exc:
+        imfurn.fit_track(st.positions, gripper=g)
+    assert {k for k, _ in exc.value.candidates} == {"drawer", "sliding_door", "rotating_door"}
+
+
+def test_a_forced_kind_whose_fit_sits_at_its_priors_bound_is_no_fit():
+    """A drawer's straight pull fitted as a door needs the widest door allowed: not a fit."""
+    st = synthetic_track("drawer", np.random.default_rng(1))
+    for orientations in (None, st.orientations):
+        with pytest.raises(NoKindFits, match=r"does not explain.*radius 1\.50 m at the bound"):
+            imfurn.fit_track(st.positions, orientations=orientations, kind="rotating_door")
+    # among all kinds the drawer is chosen, as before; and a real door forced still fits
+    assert imfurn.fit_track(st.positions, orientations=st.orientations).kind == "drawer"
+    door = synthetic_track("rotating_door", np.random.default_rng(5))
+    art = imfurn.fit_track(door.positions, orientations=door.orientations, kind="rotating_door")
+    assert art.radius < 1.4
+
+
+def test_the_hinge_fit_of_a_long_track_is_fast():
+    """10 000 samples of a door swing with the hand's turning: the joint fit of positions and
+    yaw eliminates each sample's angle (a dense Jacobian would take gigabytes and minutes)."""
+    import time
+
+    from imfurn.geometry import matrix_to_quat, rotation_about
+
+    n = 10_000
+    q = np.linspace(0.0, 1.2, n)
+    P = np.column_stack([0.5 * np.cos(q), 0.5 * np.sin(q), np.full(n, 0.8)])
+    P += np.random.default_rng(0).normal(0.0, 0.003, P.shape)
+    R = matrix_to_quat(np.array([rotation_about(np.array([0.0, 0, 1]), a) for a in q]))
+    t0 = time.process_time()
+    art = imfurn.fit_track(P, orientations=R, approach=(0.0, -1.0, 0.0))
+    assert time.process_time() - t0 < 20
+    assert art.kind == "rotating_door" and abs(art.radius - 0.5) < 0.005
+
+
+# ----------------------------------------------------------------------------- track files
+
+
+def _rows(n: int = 30) -> str:
+    return "".join(f"{x:.4f},0.0,0.6\n" for x in np.linspace(0.8, 0.5, n))
+
+
+@pytest.mark.parametrize("header", ["x,y,z\n", ""])
+def test_a_track_file_with_a_byte_order_mark_is_read(tmp_path, header):
+    from imfurn.io.tracks import read_track
+
+    plain, bom = tmp_path / "plain.csv", tmp_path / "bom.csv"
+    plain.write_text(header + _rows(), encoding="utf-8")
+    bom.write_bytes(b"\xef\xbb\xbf" + (header + _rows()).encode("utf-8"))
+    np.testing.assert_array_equal(read_track(bom).positions, read_track(plain).positions)
+    assert main(["fit-track", str(bom)]) == 0
+
+
+def test_a_track_file_with_a_byte_that_is_not_utf8_is_refused(tmp_path):
+    from imfurn.errors import FormatError
+    from imfurn.io.tracks import read_track
+
+    f = tmp_path / "latin1.csv"
+    f.write_bytes(b"x,y,z\n0.8,0,0.6\n0.7,\xb0,0.6\n")
+    with pytest.raises(FormatError, match=r"latin1\.csv: line 3: byte 0xb0 is not UTF-8"):
+        read_track(f)
+
+
+def test_a_huge_track_file_is_refused_before_reading(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from imfurn.errors import FormatError
+    from imfurn.io import tracks
+
+    f = tmp_path / "huge.csv"
+    with open(f, "wb") as fh:  # sparse: no disk space used
+        fh.truncate(tracks.MAX_TRACK_BYTES + 1)
+
+    def no_reading(self, *args, **kwargs):
+        raise AssertionError("the file was read")
+
+    monkeypatch.setattr(Path, "read_bytes", no_reading)
+    monkeypatch.setattr(Path, "read_text", no_reading)
+    with pytest.raises(FormatError, match=r"huge\.csv: track is \d+ bytes, more than the"):
+        tracks.read_track(f)
+
+
+def test_a_fifo_or_a_folder_is_no_track_file(tmp_path):
+    import os
+    import threading
+
+    from imfurn.errors import FormatError
+    from imfurn.io.tracks import read_track
+
+    fifo = tmp_path / "track.fifo"
+    os.mkfifo(fifo)
+    result: list[BaseException | None] = []
+
+    def read() -> None:
+        try:
+            read_track(fifo)
+            result.append(None)
+        except BaseException as exc:
+            result.append(exc)
+
+    t = threading.Thread(target=read, daemon=True)  # reading a FIFO without a writer blocks
+    t.start()
+    t.join(20)
+    assert result and isinstance(result[0], FormatError), "a FIFO was opened for reading"
+    assert "must be a regular file" in str(result[0])
+    with pytest.raises(FormatError, match="this is a folder"):
+        read_track(tmp_path)
+    assert main(["fit-track", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_a_track_file_of_too_many_rows_or_too_long_a_line_is_refused(tmp_path, monkeypatch):
+    from imfurn.errors import FormatError
+    from imfurn.io import tracks
+
+    monkeypatch.setattr(tracks, "MAX_TRACK_ROWS", 10)
+    assert len(tracks.parse_track("x,y,z\n" + _rows(10)).positions) == 10
+    assert len(tracks.parse_track(_rows(10)).positions) == 10
+    for text in ("x,y,z\n" + _rows(11), _rows(11), _rows(10_000)):
+        with pytest.raises(FormatError, match="field 'rows': more than the 10 samples allowed"):
+            tracks.parse_track(text)
+    with pytest.raises(FormatError, match="line 2 is 200008 characters long"):
+        tracks.parse_track("x,y,z\n0.5," + "1" * 200_000 + ",0.6\n")
+
+
+def test_fit_track_output_into_a_closed_pipe_is_no_error(tmp_path):
+    """``imfurn fit-track --json track.csv | head -c 10``: the reader goes away early."""
+    import subprocess
+    import sys
+
+    st = synthetic_track("drawer", np.random.default_rng(0))
+    f = tmp_path / "drawer.csv"
+    from imfurn.io.tracks import write_track
+
+    write_track(f, st.positions)
+    for extra in (["--json"], []):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "imfurn.cli", "fit-track", *extra, str(f)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        proc.stdout.close()  # closes before anything is written
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=120) == 0, err
+        assert "Traceback" not in err and "BrokenPipe" not in err, err

@@ -28,14 +28,6 @@ from .plugin_fixtures import (
 BUILT_IN = {"drawer", "sliding_door", "rotating_door"}
 
 
-@pytest.fixture
-def site(tmp_path, monkeypatch):
-    path = tmp_path / "site"
-    path.mkdir()
-    monkeypatch.syspath_prepend(str(path))
-    return path
-
-
 def test_built_in_kinds_come_from_entry_points():
     reg = get_plugin_manager()
     assert BUILT_IN <= set(reg.kinds())

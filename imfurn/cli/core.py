@@ -1,9 +1,15 @@
-"""Core commands: ``imfurn plugins`` and ``imfurn fit-track``."""
+"""Core commands: ``imfurn plugins`` and ``imfurn fit-track``.
+
+Output is written in one piece at the end (:func:`_emit`): a reader that stops early
+(``imfurn fit-track --json track.csv | head -c 10``) ends the command quietly.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 
 import numpy as np
@@ -41,19 +47,20 @@ def _plugins(args: argparse.Namespace) -> int:
     reg = default_registry()
     statuses = reg.statuses()
     if args.json:
-        print(json.dumps([s.__dict__ for s in statuses], indent=2))
-        return EXIT_OK
+        return _emit(json.dumps([s.__dict__ for s in statuses], indent=2) + "\n")
     if not statuses:
-        print("no imfurn plugins installed (entry-point group 'imfurn')")
-        return EXIT_OK
+        return _emit("no imfurn plugins installed (entry-point group 'imfurn')\n")
     rows = [("plugin", "version", "kinds", "status")]
     for s in statuses:
         status = s.status if not s.reason else f"{s.status}: {s.reason}"
         rows.append((s.name, s.version or "-", ", ".join(s.kinds) or "-", status))
     widths = [max(len(r[i]) for r in rows) for i in range(3)]
-    for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:3], widths, strict=True)) + "  " + r[3])
-    return EXIT_OK
+    return _emit(
+        "".join(
+            "  ".join(c.ljust(w) for c, w in zip(r[:3], widths, strict=True)) + "  " + r[3] + "\n"
+            for r in rows
+        )
+    )
 
 
 # ----------------------------------------------------------------------------- fit-track
@@ -79,33 +86,51 @@ def _fit_track(args: argparse.Namespace) -> int:
         return EXIT_NO_KIND
     art = an.articulation
     if args.json:
-        print(art.model_dump_json(indent=2))
-        return EXIT_OK
+        return _emit(art.model_dump_json(indent=2) + "\n")
     unit = "m" if art.joint_type == "prismatic" else "deg"
     lo, hi = art.q_range
     if unit == "deg":
         lo, hi = np.degrees(lo), np.degrees(hi)
-    print(f"kind        {art.kind} ({art.joint_type})")
-    print(f"axis        {_fmt(art.axis)}")
-    print(f"origin      {_fmt(art.origin)} m")
+    out = [f"kind        {art.kind} ({art.joint_type})"]
+    out.append(f"axis        {_fmt(art.axis)}")
+    out.append(f"origin      {_fmt(art.origin)} m")
     if art.radius is not None:
-        print(f"radius      {art.radius:.3f} m")
+        out.append(f"radius      {art.radius:.3f} m")
     for key, value in art.params.items():
-        print(f"{key:<11} {value:.1f}" if isinstance(value, float) else f"{key:<11} {value}")
-    print(f"range       {lo:.3f} .. {hi:.3f} {unit}")
-    print(
+        out.append(f"{key:<11} {value:.1f}" if isinstance(value, float) else f"{key:<11} {value}")
+    out.append(f"range       {lo:.3f} .. {hi:.3f} {unit}")
+    out.append(
         f"fit         rms {art.rms * 1000:.1f} mm, {art.n_inliers}/{art.n_samples} inliers, "
         f"BIC {art.bic:.1f}"
     )
     a, b = an.phases.handle
-    print(
+    out.append(
         f"handling    samples {a}..{b - 1} of {len(tf.positions)}; "
         f"approach direction {an.approach_source}"
     )
     others = [c for c in an.candidates if c.kind != art.kind]
     for c in others:
         why = c.reason or f"score {c.score - an.candidates[0].score:+.1f} worse"
-        print(f"not {c.kind:<14} {why}")
+        out.append(f"not {c.kind:<14} {why}")
+    for kind, why in an.failed.items():
+        out.append(f"not {kind:<14} {why}")
+    return _emit("".join(line + "\n" for line in out))
+
+
+def _emit(text: str) -> int:
+    """Write ``text`` to stdout in one piece; EXIT_OK, also when the reader has gone
+    (a closed pipe) — the rest of the output is then dropped, not an error."""
+    encoding = getattr(sys.stdout, "encoding", None) or "utf-8"
+    text = text.encode(encoding, "replace").decode(encoding)  # "°" on an ASCII terminal
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # point stdout at /dev/null so that the interpreter's last flush does not fail again
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
     return EXIT_OK
 
 

@@ -3,7 +3,9 @@
 Columns ``x y z`` (metres) or ``x y z qx qy qz qw`` (quaternion of the hand, its z axis the
 approach direction), optionally preceded by a time column ``t`` (seconds) — a time column is
 recognised only when a header row names it ``t``.  A header row is optional; lines starting with
-``#`` are comments.  Every problem is reported with the file, line and column.
+``#`` are comments.  UTF-8 text, with or without a byte-order mark (as spreadsheet programs
+write it); at most :data:`MAX_TRACK_BYTES` bytes and :data:`MAX_TRACK_ROWS` samples, in a
+regular file.  Every problem is reported with the file, line and column.
 """
 
 from __future__ import annotations
@@ -15,10 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from imfurn._files import atomic_write_text, check_regular_file
 from imfurn.errors import FormatError
 
 POSITION = ("x", "y", "z")
 POSE = ("x", "y", "z", "qx", "qy", "qz", "qw")
+#: Largest track file read (checked before reading).
+MAX_TRACK_BYTES = 16 * 1024 * 1024
+#: Most samples (data rows) in a track file: :data:`imfurn.teaching.MAX_SAMPLES`.
+MAX_TRACK_ROWS = 100_000
+#: Longest line of a track file (characters); a 7-column row needs about 100.
+MAX_LINE_CHARS = 4096
 
 
 @dataclass(frozen=True)
@@ -33,24 +42,47 @@ class TrackFile:
 
 def read_track(path: str | Path) -> TrackFile:
     """Read a hand-track file (see the module docstring); raises :class:`FormatError`."""
-    p = Path(path)
+    if not Path(path).exists():
+        raise FormatError("cannot read: no such file", source=str(path))
+    p = check_regular_file(path, "track", max_bytes=MAX_TRACK_BYTES)
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FormatError(f"cannot read: {exc}", source=str(p)) from None
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise FormatError(f"cannot read: {exc.strerror or exc}", source=str(p)) from None
+    if len(raw) > MAX_TRACK_BYTES:  # grew since it was checked
+        raise FormatError(f"more than the {MAX_TRACK_BYTES} bytes allowed", source=str(p))
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise FormatError(
+            f"line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 text (at byte {exc.start})",
+            source=str(p),
+        ) from None
     return parse_track(text, source=str(p))
 
 
 def parse_track(text: str, *, source: str = "<text>") -> TrackFile:
     """Parse the text of a hand-track file."""
+    text = text.removeprefix("\ufeff")
     rows: list[tuple[int, list[str]]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
             continue
+        if len(stripped) > MAX_LINE_CHARS:
+            raise FormatError(
+                f"line {lineno} is {len(stripped)} characters long (at most {MAX_LINE_CHARS})",
+                source=source,
+            )
+        if len(rows) > MAX_TRACK_ROWS:  # a header and MAX_TRACK_ROWS samples are already in
+            raise _too_many(source)
         if "," in stripped or ";" in stripped:
             delimiter = ";" if ";" in stripped and "," not in stripped else ","
-            fields = next(csv.reader(io.StringIO(stripped), delimiter=delimiter))
+            try:
+                fields = next(csv.reader(io.StringIO(stripped), delimiter=delimiter))
+            except (csv.Error, StopIteration) as exc:
+                raise FormatError(f"line {lineno} is not CSV: {exc}", source=source) from None
         else:
             fields = stripped.split()
         rows.append((lineno, [f.strip() for f in fields]))
@@ -62,6 +94,8 @@ def parse_track(text: str, *, source: str = "<text>") -> TrackFile:
         rows = rows[1:]
         if not rows:
             raise FormatError("the file holds a header but no samples", source=source)
+    if len(rows) > MAX_TRACK_ROWS:
+        raise _too_many(source)
     ncol = len(rows[0][1])
     has_time = header is not None and header[0] in ("t", "time")
     body = ncol - int(has_time)
@@ -124,7 +158,8 @@ def write_track(
     times: np.ndarray | None = None,
     orientations: np.ndarray | None = None,
 ) -> None:
-    """Write a hand-track CSV file with a header row (atomically: temporary file, rename)."""
+    """Write a hand-track CSV file with a header row (atomically: temporary file, rename;
+    :class:`~imfurn.errors.OutputError` when the path cannot be written)."""
     cols = ([] if times is None else ["t"]) + list(POSITION if orientations is None else POSE)
     parts = ([] if times is None else [np.asarray(times)[:, None]]) + [np.asarray(positions)]
     if orientations is not None:
@@ -133,10 +168,13 @@ def write_track(
     buf = io.StringIO()
     buf.write(",".join(cols) + "\n")
     np.savetxt(buf, data, delimiter=",", fmt="%.6f")
-    p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(buf.getvalue(), encoding="utf-8")
-    tmp.replace(p)
+    atomic_write_text(path, buf.getvalue(), "track")
+
+
+def _too_many(source: str) -> FormatError:
+    return FormatError(
+        f"more than the {MAX_TRACK_ROWS} samples allowed", source=source, field="rows"
+    )
 
 
 def _is_number(s: str) -> bool:
