@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from imfurn._files import atomic_write_text
-from imfurn.errors import ImfurnError, InputError
+from imfurn.errors import ImfurnError, InputError, OutputError
 from imfurn.geometry import axis_angle_to
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
@@ -100,8 +100,7 @@ def _one(
     res: DemoResult, robot: MobileManipulator, seed: int, out: Path, progress: Progress,
     store: Any,
 ) -> DemoResult:
-    import cv2
-
+    from imfurn.cli.board import write_png
     from imfurn.export import to_urdf
     from imfurn.modeling import build_model
     from imfurn.planning import Planner, plan_figure
@@ -132,8 +131,7 @@ def _one(
         from imfurn.cli.board import render_board_figure
 
         fig = render_board_figure(model, (session.before, session.after))
-        cv2.imwrite(str(d / "board.png"), fig)
-        res.files["board"] = str(d / "board.png")
+        res.files["board"] = str(write_png(d / "board.png", fig, "board figure"))
     except ImfurnError as exc:
         progress(f"{kind}: no board figure ({exc})")
     version = store.put(f"demo/{kind}", model, note=f"demo seed {seed}")
@@ -180,24 +178,41 @@ def _one(
     return res
 
 
+_COLUMNS = ("kind", "fit error", "board size error", "candidates", "planning", "opened",
+            "placed", "success")
+
+
+def _cells(r: DemoResult) -> list[str]:
+    """The summary row of one result, one plain-text cell per :data:`_COLUMNS`."""
+    fe = "-" if r.fit_error is None else f"{r.fit_error:.2f} {r.fit_error_unit}"
+    be = "-" if r.board_error_mm is None else f"{r.board_error_mm:.1f} mm"
+    cand = "-" if r.candidates is None else f"{r.candidates[0]} → {r.candidates[1]}"
+    pt = "-" if r.planning_s is None else f"{r.planning_s * 1000:.0f} ms"
+    if r.opening_s is not None:
+        pt += f" (opening {r.opening_s * 1000:.0f} ms)"
+    op = "-" if r.opened is None else f"{100 * r.opened:.0f}%"
+    ok = "yes" if r.ok else f"no ({r.stage}: {r.reason})"
+    placed = "no" if not r.placed else (
+        "yes" if not r.store_touches else f"yes, {r.store_touches} poses touch"
+    )
+    return [r.kind, fe, be, cand, pt, op, placed, ok]
+
+
+def _md_cell(text: str) -> str:
+    # a reason may hold '|' or line breaks (a plugin's, an exception's): keep one row
+    return " ".join(text.split()).replace("|", "\\|")
+
+
 def _table(results: Sequence[DemoResult]) -> str:
-    head = ("| kind | fit error | board size error | candidates | planning | opened | "
-            "placed | success |")
-    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    rows = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
     for r in results:
-        fe = "-" if r.fit_error is None else f"{r.fit_error:.2f} {r.fit_error_unit}"
-        be = "-" if r.board_error_mm is None else f"{r.board_error_mm:.1f} mm"
-        cand = "-" if r.candidates is None else f"{r.candidates[0]} → {r.candidates[1]}"
-        pt = "-" if r.planning_s is None else f"{r.planning_s * 1000:.0f} ms"
-        if r.opening_s is not None:
-            pt += f" (opening {r.opening_s * 1000:.0f} ms)"
-        op = "-" if r.opened is None else f"{100 * r.opened:.0f}%"
-        ok = "yes" if r.ok else f"no ({r.stage}: {r.reason})"
-        placed = "no" if not r.placed else (
-            "yes" if not r.store_touches else f"yes, {r.store_touches} poses touch"
-        )
-        rows.append(f"| {r.kind} | {fe} | {be} | {cand} | {pt} | {op} | {placed} | {ok} |")
+        rows.append("| " + " | ".join(_md_cell(c) for c in _cells(r)) + " |")
     return "\n".join(rows)
+
+
+def _e(text: object) -> str:
+    """Text for HTML, quotes included (everything from a model, a plugin or a file)."""
+    return html.escape(str(text), quote=True)
 
 
 def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> str:
@@ -206,33 +221,36 @@ def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> st
         "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
         "table{border-collapse:collapse}td,th{border:1px solid #999;padding:4px 8px}"
         "img{max-width:100%;border:1px solid #ccc}</style></head><body>",
-        f"<h1>imfurn demo</h1><p>robot <b>{html.escape(robot)}</b>, seed {seed}. Teach, model, "
+        f"<h1>imfurn demo</h1><p>robot <b>{_e(robot)}</b>, seed {_e(seed)}. Teach, model, "
         "plan from a new start pose, open in the simulated world, place an object inside.</p>",
-        "<table><tr><th>kind</th><th>fit error</th><th>board size error</th>"
-        "<th>candidates</th><th>planning</th><th>opened</th><th>placed</th><th>success</th></tr>",
+        "<table><tr>" + "".join(f"<th>{_e(c)}</th>" for c in _COLUMNS) + "</tr>",
     ]
-    for line in _table(results).splitlines()[2:]:
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        parts.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+    for r in results:
+        parts.append("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in _cells(r)) + "</tr>")
     parts.append("</table>")
     captions = {"teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
                 "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
                 "plan_figure": "Plan: base path, furniture at several openings, clearance and C"}
     for r in results:
-        parts.append(f"<h2>{html.escape(r.kind)}</h2>")
+        parts.append(f"<h2>{_e(r.kind)}</h2>")
         if r.reason:
-            parts.append(f"<p><b>{html.escape(r.stage)}</b>: {html.escape(r.reason)}</p>")
+            parts.append(f"<p><b>{_e(r.stage)}</b>: {_e(r.reason)}</p>")
         for key, cap in captions.items():
             if key in r.files:
-                rel = os.path.relpath(r.files[key], out)
-                parts.append(f"<figure><img src='{html.escape(rel)}'><figcaption>"
-                             f"{html.escape(cap)}</figcaption></figure>")
+                parts.append(f"<figure><img src='{_href(r.files[key], out)}'><figcaption>"
+                             f"{_e(cap)}</figcaption></figure>")
         links = [(k, v) for k, v in r.files.items() if k not in captions and k != "store"]
         parts.append("<p>" + " · ".join(
-            f"<a href='{html.escape(os.path.relpath(v, out))}'>{html.escape(k)}</a>"
-            for k, v in links) + "</p>")
+            f"<a href='{_href(v, out)}'>{_e(k)}</a>" for k, v in links) + "</p>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _href(path: str, out: Path) -> str:
+    """A relative link to ``path`` from the report folder, percent-encoded and escaped."""
+    from urllib.parse import quote
+
+    return _e(quote(Path(os.path.relpath(path, out)).as_posix()))
 
 
 def run_demo(
@@ -249,6 +267,8 @@ def run_demo(
     from imfurn.plugins import default_registry
     from imfurn.store import ModelStore
 
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"must be a non-negative integer, got {seed!r}", field="seed")
     reg = default_registry()
     known = reg.kinds()
     todo = list(kinds) if kinds else sorted(known)
@@ -261,7 +281,11 @@ def run_demo(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", source=str(out))
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # under a regular file, read-only, name too long
+        raise OutputError(f"cannot make the report folder {str(out)!r}: "
+                          f"{exc.strerror or exc}") from exc
     say = progress or (lambda _m: None)
     store = ModelStore(out / "models.db")
     results = []

@@ -16,14 +16,15 @@ the grasp; the carcass is a nominal box behind the board (the model does not kno
 
 from __future__ import annotations
 
+import re
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from imfurn.errors import InputError
-from imfurn.geometry import invert, unit
-from imfurn.models import IMModel
+from imfurn.geometry import invert, rigid_problem, unit
+from imfurn.models import IMModel, check_kind_name
 from imfurn.plugins import KindRegistry, default_registry
 
 __all__ = ["ExportError", "URDFJoint", "joint_from_motion", "to_urdf"]
@@ -34,6 +35,10 @@ BOARD_THICKNESS = 0.02
 CARCASS_DEPTH = 0.40
 _CHECK_POS = 1e-4  # m
 _CHECK_ROT = np.radians(0.01)
+#: characters XML 1.0 cannot hold (control characters) or UTF-8 cannot encode (lone
+#: surrogates, from undecodable command-line bytes): refused in the robot name
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+_MAX_NAME = 200
 
 
 class ExportError(InputError):
@@ -73,7 +78,7 @@ def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> U
         raise ExportError(f"the taught range {art.q_range} is empty", field="articulation.q_range")
     qs = np.linspace(lo, hi, 9)
     q_ref = hi if abs(hi) >= abs(lo) else lo
-    D = reg.board_motion(art, q_ref)
+    D = _rigid_motion(reg, art, q_ref)
     angle = _rotation_angle(D[:3, :3])
     if angle < 1e-6:  # translation: the direction per unit q
         step = D[:3, 3] / q_ref
@@ -100,7 +105,7 @@ def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> U
         p = p - (p @ axis) * axis  # the point of the axis closest to the furniture origin
         joint = URDFJoint("revolute", p, axis, lo, hi)
     for q in qs:
-        E = invert(joint.motion(float(q))) @ reg.board_motion(art, float(q))
+        E = invert(joint.motion(float(q))) @ _rigid_motion(reg, art, float(q))
         if np.linalg.norm(E[:3, 3]) > _CHECK_POS or _rotation_angle(E[:3, :3]) > _CHECK_ROT:
             raise ExportError(
                 f"the {art.kind} board's motion is not a single "
@@ -108,11 +113,54 @@ def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> U
                 f"q = {q:.3f}); URDF cannot express it",
                 field="articulation",
             )
+    if joint.type != art.joint_type:
+        raise ExportError(
+            f"the {art.kind} board's motion is a {joint.type} joint but the model says "
+            f"{art.joint_type}; the model does not belong to this kind",
+            field="articulation.joint_type",
+        )
     return joint
 
 
-def _fmt(v: np.ndarray) -> str:
-    return " ".join(f"{float(x):.9g}" for x in v)
+def _rigid_motion(reg: KindRegistry, art: object, q: float) -> np.ndarray:
+    """The plugin's ``D(q)``, refused unless it is a rigid transform (a URDF joint is)."""
+    D = np.asarray(reg.board_motion(art, q), dtype=np.float64)  # type: ignore[arg-type]
+    why = rigid_problem(D)
+    if why is not None:
+        kind = getattr(art, "kind", "?")
+        raise ExportError(
+            f"the {kind} plugin's board motion at q = {q:.6g} is not a rigid transform ({why}); "
+            "a URDF joint moves the board rigidly",
+            field="articulation",
+        )
+    return D
+
+
+def _fmt(v: np.ndarray | float, digits: int = 9) -> str:
+    a = np.atleast_1d(np.asarray(v, dtype=np.float64))
+    if not np.all(np.isfinite(a)):  # a URDF reader would take "inf" or fail on "nan"
+        raise ExportError(f"the URDF would hold a non-finite number ({a.tolist()})",
+                          field="model")
+    return " ".join(f"{float(x):.{digits}g}" for x in a)
+
+
+def _check_model(model: IMModel, name: str) -> None:
+    """Refuse what would not make a valid URDF, also for a model changed after validation."""
+    try:
+        check_kind_name(model.kind)
+    except ValueError as exc:
+        raise ExportError(str(exc), field="kind") from None
+    if model.articulation.kind != model.kind:
+        raise ExportError(
+            f"the model's kind {model.kind!r} differs from articulation.kind "
+            f"{model.articulation.kind!r}",
+            field="articulation.kind",
+        )
+    if not name or len(name) > _MAX_NAME or _NOT_XML.search(name):
+        raise ExportError(
+            f"the robot name must be 1 to {_MAX_NAME} characters without control characters",
+            field="name",
+        )
 
 
 def board_box(model: IMModel) -> tuple[np.ndarray, np.ndarray]:
@@ -120,6 +168,9 @@ def board_box(model: IMModel) -> tuple[np.ndarray, np.ndarray]:
     b = model.board
     if b.corners is not None and len(b.corners) >= 4:
         C = np.asarray(b.corners, dtype=np.float64)
+        if not np.all(np.isfinite(C)):
+            raise ExportError("the board's corners hold non-finite numbers",
+                              field="board.corners")
         lo, hi = C.min(axis=0), C.max(axis=0)
         centre = 0.5 * (lo + hi)
         size = np.maximum(hi - lo, BOARD_THICKNESS)
@@ -135,6 +186,7 @@ def to_urdf(
     model: IMModel, *, name: str = "furniture", registry: KindRegistry | None = None
 ) -> str:
     """The URDF text of the model's furniture (see the module docstring)."""
+    _check_model(model, name)
     joint = joint_from_motion(model, registry)
     centre, size = board_box(model)
     carcass_centre = centre - np.array([BOARD_THICKNESS / 2 + CARCASS_DEPTH / 2, 0.0, 0.0])
@@ -145,32 +197,43 @@ def to_urdf(
     inertia = mass / 12.0 * np.array(
         [size[1] ** 2 + size[2] ** 2, size[0] ** 2 + size[2] ** 2, size[0] ** 2 + size[1] ** 2]
     )
-
-    def box(xyz: np.ndarray, sz: np.ndarray) -> str:
-        geo = f'<geometry><box size="{_fmt(sz)}"/></geometry>'
-        org = f'<origin xyz="{_fmt(xyz)}" rpy="0 0 0"/>'
-        return f"<visual>{org}{geo}</visual><collision>{org}{geo}</collision>"
-
     effort, velocity = (100.0, 0.5) if joint.type == "prismatic" else (50.0, 1.0)
-    lines = [
-        '<?xml version="1.0"?>',
-        f"<!-- imfurn export: {model.kind} ({joint.type}), furniture frame = root link; "
-        f"taught range {joint.lower:.6g} .. {joint.upper:.6g} -->",
-        f"<robot name={quoteattr(name)}>",
-        '  <link name="furniture"/>',
-        '  <joint name="carcass_fixed" type="fixed"><parent link="furniture"/>'
-        '<child link="carcass"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>',
-        f'  <link name="carcass">{box(carcass_centre, carcass_size)}</link>',
-        f'  <joint name="{model.kind}_joint" type="{joint.type}">'
-        '<parent link="carcass"/><child link="board"/>'
-        f'<origin xyz="{_fmt(joint.origin)}" rpy="0 0 0"/>'
-        f'<axis xyz="{_fmt(joint.axis)}"/>'
-        f'<limit lower="{joint.lower:.9g}" upper="{joint.upper:.9g}" effort="{effort}" '
-        f'velocity="{velocity}"/></joint>',
-        f'  <link name="board">{box(board_xyz, size)}'
-        f'<inertial><origin xyz="{_fmt(board_xyz)}" rpy="0 0 0"/><mass value="{mass:.6g}"/>'
-        f'<inertia ixx="{inertia[0]:.6g}" ixy="0" ixz="0" iyy="{inertia[1]:.6g}" iyz="0" '
-        f'izz="{inertia[2]:.6g}"/></inertial></link>',
-        "</robot>",
-    ]
-    return "\n".join(lines) + "\n"
+
+    def origin(parent: ET.Element, xyz: np.ndarray | str) -> None:
+        ET.SubElement(parent, "origin", xyz=xyz if isinstance(xyz, str) else _fmt(xyz),
+                      rpy="0 0 0")
+
+    def box(link: ET.Element, xyz: np.ndarray, sz: np.ndarray) -> None:
+        for tag in ("visual", "collision"):
+            el = ET.SubElement(link, tag)
+            origin(el, xyz)
+            ET.SubElement(ET.SubElement(el, "geometry"), "box", size=_fmt(sz))
+
+    robot = ET.Element("robot", name=name)
+    note = (
+        f" imfurn export: {model.kind} ({joint.type}), furniture frame = root link; "
+        f"taught range {_fmt(joint.lower, 6)} .. {_fmt(joint.upper, 6)} "
+    )
+    robot.append(ET.Comment(note.replace("--", "- -")))
+    ET.SubElement(robot, "link", name="furniture")
+    fixed = ET.SubElement(robot, "joint", name="carcass_fixed", type="fixed")
+    ET.SubElement(fixed, "parent", link="furniture")
+    ET.SubElement(fixed, "child", link="carcass")
+    origin(fixed, "0 0 0")
+    box(ET.SubElement(robot, "link", name="carcass"), carcass_centre, carcass_size)
+    moving = ET.SubElement(robot, "joint", name=f"{model.kind}_joint", type=joint.type)
+    ET.SubElement(moving, "parent", link="carcass")
+    ET.SubElement(moving, "child", link="board")
+    origin(moving, joint.origin)
+    ET.SubElement(moving, "axis", xyz=_fmt(joint.axis))
+    ET.SubElement(moving, "limit", lower=_fmt(joint.lower), upper=_fmt(joint.upper),
+                  effort=_fmt(effort), velocity=_fmt(velocity))
+    board = ET.SubElement(robot, "link", name="board")
+    box(board, board_xyz, size)
+    inertial = ET.SubElement(board, "inertial")
+    origin(inertial, board_xyz)
+    ET.SubElement(inertial, "mass", value=_fmt(mass, 6))
+    ixx, iyy, izz = (_fmt(v, 6) for v in inertia)
+    ET.SubElement(inertial, "inertia", ixx=ixx, ixy="0", ixz="0", iyy=iyy, iyz="0", izz=izz)
+    ET.indent(robot, space="  ")
+    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

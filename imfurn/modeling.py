@@ -13,8 +13,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from imfurn import __version__
+from imfurn.errors import NoKindFits
 from imfurn.geometry import invert, make_pose, matrix_to_quat, unit
 from imfurn.models import Grasp, HandTrajectory, IMModel
 from imfurn.plugins import KindRegistry, default_registry
@@ -130,14 +132,20 @@ def build_model(
         ],
         "robot": session.log.robot,
     }
-    model = IMModel(
-        kind=art.kind,
-        articulation=art,
-        grasp=grasp,
-        trajectory=instructed,
-        T_teach_furniture=T_odom_f,
-        provenance=provenance,
-    )
+    try:
+        model = IMModel(
+            kind=art.kind,
+            articulation=art,
+            grasp=grasp,
+            trajectory=instructed,
+            T_teach_furniture=T_odom_f,
+            provenance=provenance,
+        )
+    except ValidationError as exc:  # an absurd fit (a forced kind that does not fit)
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        reason = f"the fit gives no valid IM-model ({where}: {err['msg']})"
+        raise NoKindFits(f"{art.kind}: {reason}", candidates=[(art.kind, reason)]) from exc
     if board and session.images and session.scan_points is not None:
         from imfurn.perception import front_board
 

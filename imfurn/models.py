@@ -5,13 +5,26 @@ Conventions (see docs/architecture.md):
 * SI units: metres, radians, seconds.
 * Poses are 4×4 homogeneous float64 arrays; ``T_a_b`` is the pose of frame *b* in frame *a*.
 * Vectors and poses are NumPy arrays in Python and nested lists in JSON.
-* Every model that is written to disk is versioned by :data:`SCHEMA_VERSION`.
+* Every model that is written to disk is versioned by :data:`SCHEMA_VERSION`; a reader
+  accepts every ``1.x`` and refuses a newer major version.
 
-Inner code works on NumPy arrays; these models validate at the boundary.
+Inner code works on NumPy arrays; these models validate at the boundary.  Every number is
+finite; kind names are ``[a-z][a-z0-9_]*``; poses are rigid (orthonormal rotation, last row
+``0 0 0 1``).  An :class:`IMModel` also bounds its sizes (furniture frame): coordinates within
+:data:`MAX_COORDINATE`, a hinge radius of at most :data:`MAX_RADIUS`, a taught range within
+:data:`MAX_TRAVEL` (prismatic) or :data:`MAX_TURN` (revolute).  The bounds are far beyond any
+furniture; they are there so that a corrupt or hostile file is refused instead of poisoning
+the planner or the URDF export.
 """
 
 from __future__ import annotations
 
+import base64
+import binascii
+import math
+import re
+import struct
+from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -21,12 +34,146 @@ from pydantic import (
     ConfigDict,
     Field,
     PlainSerializer,
+    ValidationError,
     WithJsonSchema,
     field_validator,
     model_validator,
 )
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from imfurn._files import MAX_IMAGE_PIXELS
+from imfurn.geometry import RIGID_TOL, rigid_problem
+from imfurn.limits import MAX_COORDINATE, MAX_TIME
 
 SCHEMA_VERSION = "1.0"
+
+#: largest hinge radius (m) of a revolute articulation in an IM-model
+MAX_RADIUS = 100.0
+#: largest |q| (m) of a prismatic articulation's taught range in an IM-model
+MAX_TRAVEL = 100.0
+#: largest |q| and span (rad) of a revolute articulation's taught range in an IM-model
+MAX_TURN = 2 * math.pi
+#: largest |coordinate| (pixels) of an image point of a board candidate
+MAX_PIXEL = 1e9
+#: longest base64 text of the board's appearance patch
+MAX_APPEARANCE_CHARS = 32 * 1024 * 1024
+
+_KIND_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_SCHEMA = re.compile(r"(\d{1,9})\.(\d{1,9})")
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _short(value: Any, n: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def check_kind_name(name: Any) -> str:
+    """``name`` if it is a kind name (``[a-z][a-z0-9_]*``); ValueError otherwise."""
+    if not isinstance(name, str) or not _KIND_NAME.fullmatch(name):
+        raise ValueError(
+            f"a kind name is lower-case letters, digits and '_', starting with a letter; "
+            f"got {_short(name)}"
+        )
+    return name
+
+
+def _error(
+    title: str, loc: Sequence[str | int], message: str, value: Any = None
+) -> ValidationError:
+    """A ValidationError at ``loc`` (pydantic keeps it, prefixed by the outer fields, so the
+    reader names the exact field)."""
+    return ValidationError.from_exception_data(
+        title,
+        [
+            InitErrorDetails(
+                type=PydanticCustomError("value_error", "{message}", {"message": message}),
+                loc=tuple(loc),
+                input=value,
+            )
+        ],
+    )
+
+
+def _finite(value: float | None, what: str = "number") -> float | None:
+    if value is not None and not math.isfinite(value):
+        raise ValueError(f"must be a finite {what}, got {value}")
+    return value
+
+
+def _length(value: float | None) -> float | None:
+    """A finite length (m) within :data:`MAX_COORDINATE`, or None."""
+    _finite(value, "length in metres")
+    if value is not None and abs(value) > MAX_COORDINATE:
+        raise ValueError(f"is {value:.6g} m; at most {MAX_COORDINATE:g} m is allowed")
+    return value
+
+
+def _rigid_pose(v: np.ndarray) -> np.ndarray:
+    """``v`` if it is a rigid 4x4 transform whose translation is within MAX_COORDINATE."""
+    why = rigid_problem(v)
+    if why is not None:
+        raise ValueError(f"must be a rigid transform: {why}")
+    _bounded(v[:3, 3], MAX_COORDINATE, "m")
+    return v
+
+
+def _bounded(arr: np.ndarray, bound: float, unit: str) -> None:
+    big = float(np.max(np.abs(arr))) if arr.size else 0.0
+    if big > bound:
+        raise ValueError(f"holds {big:.6g} {unit}; at most {bound:g} {unit} is allowed")
+
+
+def _corner_rows(arr: np.ndarray) -> np.ndarray:
+    if arr.shape[0] != 4:
+        raise ValueError(
+            f"expected 4 corners (top-left, top-right, bottom-right, bottom-left), "
+            f"got {arr.shape[0]}"
+        )
+    _bounded(arr, MAX_COORDINATE, "m")
+    return arr
+
+
+def _image_points(value: list[tuple[float, float]] | None) -> list[tuple[float, float]] | None:
+    if value is None:
+        return None
+    if len(value) != 4:
+        raise ValueError(f"expected 4 image points, got {len(value)}")
+    arr = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("contains NaN or infinite values")
+    _bounded(arr, MAX_PIXEL, "pixels")
+    return value
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    """``(width, height)`` of PNG ``data`` from its header; ValueError when it is not a PNG."""
+    if len(data) < 24 or data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR":
+        raise ValueError("not a PNG image")
+    w, h = struct.unpack(">II", data[16:24])
+    return int(w), int(h)
+
+
+def check_appearance_png(text: str) -> bytes:
+    """The PNG bytes of a base64 appearance patch, its size checked from the header before
+    anything is decoded; ValueError otherwise."""
+    if len(text) > MAX_APPEARANCE_CHARS:
+        raise ValueError(
+            f"is {len(text)} characters; at most {MAX_APPEARANCE_CHARS} are read"
+        )
+    try:
+        data = base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise ValueError("is not base64 text") from None
+    try:
+        w, h = png_size(data)
+    except ValueError:
+        raise ValueError("is not a base64 PNG image") from None
+    if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"is a {w}x{h} pixel image; at most {MAX_IMAGE_PIXELS} pixels are read"
+        )
+    return data
 
 
 def _array_type(shape: tuple[int | None, ...], description: str) -> Any:
@@ -154,6 +301,11 @@ class Articulation(_Model):
         default_factory=dict, description="kind-specific extras, e.g. hinge_side"
     )
 
+    @field_validator("kind")
+    @classmethod
+    def _kind_name(cls, v: str) -> str:
+        return check_kind_name(v)
+
     @field_validator("axis", "up")
     @classmethod
     def _unit(cls, v: np.ndarray) -> np.ndarray:
@@ -162,13 +314,75 @@ class Articulation(_Model):
             raise ValueError("direction must not be zero")
         return v / n
 
+    @field_validator("approach")
+    @classmethod
+    def _nonzero(cls, v: np.ndarray | None) -> np.ndarray | None:
+        if v is not None and float(np.linalg.norm(v)) < 1e-9:
+            raise ValueError("direction must not be zero")
+        return v
+
+    @field_validator("radius")
+    @classmethod
+    def _positive_radius(cls, v: float | None) -> float | None:
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"must be a positive finite length in metres, got {v}")
+        return v
+
+    @field_validator("q_range")
+    @classmethod
+    def _finite_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError(f"must be two finite numbers (low, high), got {v}")
+        return v
+
+    @field_validator("rms", "log_likelihood", "bic")
+    @classmethod
+    def _finite_statistic(cls, v: float) -> float:
+        return _finite(v, "fit statistic")  # type: ignore[return-value]
+
     @model_validator(mode="after")
     def _revolute_has_radius(self) -> Articulation:
+        title = type(self).__name__
         if self.joint_type == "revolute" and self.radius is None:
-            raise ValueError("a revolute articulation needs a radius")
+            raise _error(title, ("radius",), "a revolute articulation needs a radius (m)")
+        if self.joint_type == "prismatic" and self.radius is not None:
+            raise _error(
+                title, ("radius",), "a prismatic articulation has no radius (must be null)",
+                self.radius,
+            )
         if self.q_range[0] > self.q_range[1]:
-            raise ValueError("q_range must be (low, high)")
+            raise _error(title, ("q_range",), "q_range must be (low, high)", self.q_range)
+        if self.n_inliers > self.n_samples:
+            raise _error(
+                title, ("n_inliers",),
+                f"{self.n_inliers} inliers of {self.n_samples} samples; at most n_samples",
+                self.n_inliers,
+            )
         return self
+
+    def bounds_problem(self) -> tuple[str, str] | None:
+        """``(field, why)`` when the articulation is beyond the sizes an IM-model allows
+        (:data:`MAX_COORDINATE`, :data:`MAX_RADIUS`, :data:`MAX_TRAVEL`, :data:`MAX_TURN`);
+        None otherwise.  Not checked on every articulation: a fit in a track's own frame and
+        units (millimetres, say) may be larger and is rejected by the kinds' priors."""
+        big = float(np.max(np.abs(self.origin)))
+        if big > MAX_COORDINATE:
+            return "origin", f"holds {big:.6g} m; at most {MAX_COORDINATE:g} m is allowed"
+        if self.radius is not None and self.radius > MAX_RADIUS:
+            return "radius", f"is {self.radius:.6g} m; at most {MAX_RADIUS:g} m is allowed"
+        lo, hi = self.q_range
+        if self.joint_type == "prismatic":
+            if max(abs(lo), abs(hi)) > MAX_TRAVEL:
+                return "q_range", (
+                    f"({lo:.6g}, {hi:.6g}) m; a prismatic range lies within "
+                    f"±{MAX_TRAVEL:g} m"
+                )
+        elif max(abs(lo), abs(hi), hi - lo) > MAX_TURN:
+            return "q_range", (
+                f"({lo:.6g}, {hi:.6g}) rad; a revolute range lies within ±2π rad and spans "
+                "at most 2π"
+            )
+        return None
 
     @property
     def travel(self) -> float:
@@ -215,6 +429,11 @@ class TeachLog(_Model):
     period: float = Field(gt=0)
     samples: list[TeachSample] = Field(min_length=2)
 
+    @field_validator("period")
+    @classmethod
+    def _finite_period(cls, v: float) -> float:
+        return _finite(v, "time in seconds")  # type: ignore[return-value]
+
     @model_validator(mode="after")
     def _check_samples(self) -> TeachLog:
         names = set(self.samples[0].joints)
@@ -226,6 +445,8 @@ class TeachLog(_Model):
             for name, val in s.joints.items():
                 if not np.isfinite(val):
                     raise ValueError(f"sample {i}: joint {name!r} is not finite")
+            if s.gripper is not None and not np.isfinite(s.gripper):
+                raise ValueError(f"sample {i}: field 'gripper' is not finite")
             if set(s.joints) != names:
                 raise ValueError(f"sample {i}: joint names differ from sample 0")
             if s.t <= prev:
@@ -314,6 +535,18 @@ class Grasp(_Model):
     T_furniture_hand: Pose
     approach: Vec3
 
+    @field_validator("T_furniture_hand")
+    @classmethod
+    def _rigid(cls, v: np.ndarray) -> np.ndarray:
+        return _rigid_pose(v)
+
+    @field_validator("approach")
+    @classmethod
+    def _direction(cls, v: np.ndarray) -> np.ndarray:
+        if float(np.linalg.norm(v)) < 1e-9:
+            raise ValueError("direction must not be zero")
+        return v
+
 
 class BoardCandidate(_Model):
     """One 3D front-board contour candidate and its selection scores (perception fills it).
@@ -346,6 +579,28 @@ class BoardCandidate(_Model):
     image_corners: list[tuple[float, float]] | None = None
     predicted_corners: list[tuple[float, float]] | None = None
 
+    @field_validator("corners")
+    @classmethod
+    def _four_corners(cls, v: np.ndarray) -> np.ndarray:
+        return _corner_rows(v)
+
+    @field_validator(
+        "score", "match", "match_before", "grasp", "quad_score", "rim", "contrast"
+    )
+    @classmethod
+    def _finite_score(cls, v: float | None) -> float | None:
+        return _finite(v)
+
+    @field_validator("width", "height", "plane_rms")
+    @classmethod
+    def _finite_length(cls, v: float | None) -> float | None:
+        return _length(v)
+
+    @field_validator("image_corners", "predicted_corners")
+    @classmethod
+    def _pixels(cls, v: list[tuple[float, float]] | None) -> list[tuple[float, float]] | None:
+        return _image_points(v)
+
 
 class FrontBoardModel(_Model):
     """Size, shape and appearance of the front board, in the furniture frame at ``q = 0``.
@@ -375,6 +630,38 @@ class FrontBoardModel(_Model):
     reason: str | None = None
     timings_ms: dict[str, float] = Field(default_factory=dict, description="time per stage")
 
+    @field_validator("corners")
+    @classmethod
+    def _four_corners(cls, v: np.ndarray | None) -> np.ndarray | None:
+        return None if v is None else _corner_rows(v)
+
+    @field_validator("width", "height", "q")
+    @classmethod
+    def _finite_length(cls, v: float | None) -> float | None:
+        return _length(v)
+
+    @field_validator("center", "normal")
+    @classmethod
+    def _bounded_vector(cls, v: np.ndarray | None) -> np.ndarray | None:
+        if v is not None:
+            _bounded(v, MAX_COORDINATE, "m")
+        return v
+
+    @field_validator("appearance_png")
+    @classmethod
+    def _png(cls, v: str | None) -> str | None:
+        if v is not None:
+            check_appearance_png(v)
+        return v
+
+    @field_validator("timings_ms")
+    @classmethod
+    def _finite_timings(cls, v: dict[str, float]) -> dict[str, float]:
+        for stage, ms in v.items():
+            if not math.isfinite(ms):
+                raise ValueError(f"stage {_short(stage)}: {ms} is not a finite time")
+        return v
+
 
 class IMModel(_Model):
     """The Instructed-Motion model of one piece of furniture (section III of the paper).
@@ -394,13 +681,92 @@ class IMModel(_Model):
     T_teach_furniture: Pose
     provenance: dict[str, Any] = Field(default_factory=dict)
 
+    @field_validator("schema_version")
+    @classmethod
+    def _readable_version(cls, v: str) -> str:
+        m = _SCHEMA.fullmatch(v)
+        if m is None:
+            raise ValueError(f"expected MAJOR.MINOR such as {SCHEMA_VERSION!r}, got {_short(v)}")
+        major = int(m.group(1))
+        ours = int(SCHEMA_VERSION.split(".")[0])
+        if major > ours:
+            raise ValueError(
+                f"schema {v} was written by a newer imfurn; this one reads {ours}.x: upgrade "
+                "imfurn to read it"
+            )
+        if major < ours:
+            raise ValueError(f"schema {v} is older than any this imfurn reads ({ours}.x)")
+        return v
+
+    @field_validator("kind")
+    @classmethod
+    def _kind_name(cls, v: str) -> str:
+        return check_kind_name(v)
+
+    @field_validator("T_teach_furniture")
+    @classmethod
+    def _rigid(cls, v: np.ndarray) -> np.ndarray:
+        return _rigid_pose(v)
+
     @model_validator(mode="after")
     def _frames(self) -> IMModel:
-        if self.articulation.frame != "furniture":
-            raise ValueError("articulation must be expressed in the 'furniture' frame")
+        title = type(self).__name__
+        art = self.articulation
+        if self.kind != art.kind:
+            raise _error(
+                title, ("kind",),
+                f"the model's kind {self.kind!r} differs from articulation.kind "
+                f"{art.kind!r}; they must be the same",
+                self.kind,
+            )
+        if art.frame != "furniture":
+            raise _error(
+                title, ("articulation", "frame"),
+                "articulation must be expressed in the 'furniture' frame", art.frame,
+            )
         if self.trajectory.frame != "furniture":
-            raise ValueError("trajectory must be expressed in the 'furniture' frame")
+            raise _error(
+                title, ("trajectory", "frame"),
+                "trajectory must be expressed in the 'furniture' frame", self.trajectory.frame,
+            )
+        bad = art.bounds_problem()
+        if bad is not None:
+            raise _error(title, ("articulation", bad[0]), bad[1])
+        if art.joint_type == "revolute" and art.radius is not None:
+            # the furniture frame's origin is the grasp: it lies on the hinge's circle
+            d = float(np.linalg.norm(art.origin - (art.origin @ art.axis) * art.axis))
+            if abs(d - art.radius) > max(0.05, 0.25 * art.radius):
+                raise _error(
+                    title, ("articulation", "radius"),
+                    f"is {art.radius:.6g} m but the grasp (the furniture origin) is {d:.6g} m "
+                    "from the hinge axis; they must agree",
+                    art.radius,
+                )
+        self._check_trajectory(title)
         return self
+
+    def _check_trajectory(self, title: str) -> None:
+        tr = self.trajectory
+        P = tr.poses
+        R = P[:, :3, :3]
+        err = np.max(np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)), axis=(1, 2), initial=0)
+        row = np.max(np.abs(P[:, 3] - [0.0, 0.0, 0.0, 1.0]), axis=1, initial=0)
+        bad = np.flatnonzero((err > RIGID_TOL) | (row > RIGID_TOL) | (np.linalg.det(R) < 0))
+        if len(bad):
+            i = int(bad[0])
+            raise _error(
+                title, ("trajectory", "poses", i),
+                f"pose {i} is not a rigid transform: {rigid_problem(P[i])}",
+            )
+        checks = [("poses", tr.poses[:, :3, 3], MAX_COORDINATE, "m"),
+                  ("times", tr.times, MAX_TIME, "s")]
+        if tr.gripper is not None:
+            checks.append(("gripper", tr.gripper, MAX_COORDINATE, "m"))
+        for name, arr, bound, unit in checks:
+            try:
+                _bounded(arr, bound, unit)
+            except ValueError as exc:
+                raise _error(title, ("trajectory", name), str(exc)) from None
 
 
 def json_schemas() -> dict[str, dict[str, Any]]:
@@ -422,14 +788,13 @@ def write_json_schemas(folder: str) -> list[str]:
     import json
     from pathlib import Path
 
+    from imfurn._files import atomic_write_text
+
     out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
     written = []
     for stem, schema in json_schemas().items():
         path = out / f"{stem}.schema.json"
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(schema, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-        tmp.replace(path)
+        atomic_write_text(path, json.dumps(schema, indent=2, sort_keys=True) + "\n", "schema")
         written.append(str(path))
     return written
 

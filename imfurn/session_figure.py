@@ -8,13 +8,12 @@ images before and after teaching, one above the other.  Drawn from what the robo
 
 from __future__ import annotations
 
-import os
-import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from imfurn._files import atomic_write_with, check_output_path
 from imfurn.models import PHASES, Phases
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -38,6 +37,7 @@ def teaching_figure(session: TeachSession, phases: Phases | None, out: str | Pat
 
     from imfurn.modeling import hand_trajectory
 
+    out = check_output_path(out, "teaching figure")  # before any drawing
     traj = hand_trajectory(session)
     P = traj.positions
     odo = session.odometry()
@@ -73,13 +73,8 @@ def teaching_figure(session: TeachSession, phases: Phases | None, out: str | Pat
         axi.imshow(img[..., ::-1] if img.ndim == 3 else img, cmap="gray")
         axi.set_title(f"{name} (sample {session.captures[name].sample})", fontsize=9)
         axi.axis("off")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{uuid.uuid4().hex[:8]}.png")
     try:
-        fig.savefig(tmp)
-        os.replace(tmp, out)
+        atomic_write_with(out, lambda tmp: fig.savefig(tmp, format="png"), "teaching figure")
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     return out

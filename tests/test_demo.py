@@ -63,3 +63,58 @@ def test_demo_of_an_unknown_kind(tmp_path, capsys) -> None:
 
     assert main(["demo", "--kind", "hovercraft", "--out", str(tmp_path)]) == 2
     assert "hovercraft" in capsys.readouterr().err
+
+
+def test_the_report_escapes_what_comes_from_plugins_and_files(tmp_path) -> None:
+    import re
+
+    from imfurn.demo import DemoResult, _html, summary_table
+
+    hostile = "<script>alert('x')</script> | a | b\n| c | d | e | f | g | h |"
+    r = DemoResult(kind="drawer", stage="<b>plan</b>", reason=hostile)
+    r.files = {"teaching": str(tmp_path / "drawer" / "it's <img>.png"),
+               "model": str(tmp_path / "drawer" / 'm"odel.json')}
+    page = _html([r], tmp_path, robot="<i>robot</i>", seed=0)
+    assert "<script>" not in page and "<b>plan</b>" not in page and "<i>robot" not in page
+    assert "&lt;script&gt;" in page and "&lt;i&gt;robot&lt;/i&gt;" in page
+    rows = re.findall(r"<tr>(.*?)</tr>", page, re.S)
+    assert len(rows) == 2 and rows[1].count("<td>") == 8  # the reason stays in one cell
+    for src in re.findall(r"(?:src|href)='([^']*)'", page):
+        assert "<" not in src and '"' not in src and " " not in src
+    table = summary_table([r]).splitlines()
+    assert len(table) == 3 and table[2].count(" | ") == 7
+
+
+def test_the_teaching_figure_is_written_atomically(tmp_path) -> None:
+    import pytest
+
+    from imfurn.errors import OutputError
+    from imfurn.session_figure import teaching_figure
+    from imfurn.sim import simulate_session
+
+    session, truth = simulate_session("drawer", seed=1)
+    folder = tmp_path / "figures"
+    folder.mkdir()
+    with pytest.raises(OutputError, match="is a folder"):
+        teaching_figure(session, truth.teach.phases, folder)
+    assert list(folder.iterdir()) == []
+    out = teaching_figure(session, None, tmp_path / "teaching")  # no suffix: still a PNG
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figures", "teaching"]
+
+
+def test_demo_refuses_a_bad_seed_or_report_folder(tmp_path, capsys) -> None:
+    import pytest
+
+    from imfurn.cli import main
+    from imfurn.errors import InputError, OutputError
+
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    with pytest.raises(OutputError, match="report folder"):
+        run_demo(["drawer"], out=plain / "report")
+    with pytest.raises(InputError, match="seed"):
+        run_demo(["drawer"], seed=-1, out=tmp_path / "r")
+    code = main(["demo", "--kind", "drawer", "--seed", "-3", "--out", str(tmp_path / "r")])
+    assert code == 2 and "must be between 0 and" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]

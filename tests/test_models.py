@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from imfurn.models import Articulation, Phases, TeachLog, TeachSample, json_schemas
 
 from .conftest import REPO
+from .helpers import schema_semantics
 
 
 def _art(**kw):
@@ -75,6 +76,7 @@ def test_published_schemas_are_up_to_date():
     for stem, schema in json_schemas().items():
         path = REPO / "docs" / "schema" / f"{stem}.schema.json"
         assert path.exists(), f"run: python -m imfurn.models docs/schema ({path.name} missing)"
-        assert json.loads(path.read_text()) == json.loads(json.dumps(schema)), (
+        published, current = json.loads(path.read_text()), json.loads(json.dumps(schema))
+        assert schema_semantics(published) == schema_semantics(current), (
             f"{path.name} is stale: run python -m imfurn.models docs/schema"
         )

@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import argparse
 import base64
-import os
-import uuid
+import binascii
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from imfurn._files import MAX_IMAGE_PIXELS, atomic_write_bytes, check_output_path
 from imfurn.cli._common import EXIT_OK, read_model
-from imfurn.errors import InputError
+from imfurn.errors import InputError, OutputError
+from imfurn.models import png_size
 
 __all__ = ["add_commands", "render_board_figure"]
 
@@ -30,6 +31,7 @@ _GREEN, _RED, _YELLOW, _CYAN, _GREY = (
     (230, 200, 0),
     (150,) * 3,
 )
+_MAX_PX = 1e9
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -60,16 +62,23 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - (model, session | None)
     return read_model(path), session
 
 
+def write_png(path: str | Path, image: np.ndarray, what: str = "figure") -> Path:
+    """Write the BGR ``image`` as a PNG to ``path`` atomically (whatever its suffix says)."""
+    try:
+        ok, buf = cv2.imencode(".png", image)
+    except cv2.error as exc:  # pragma: no cover - a uint8 BGR image always encodes
+        raise OutputError(f"cannot encode {what} {str(path)!r}: {exc}") from exc
+    if not ok:  # pragma: no cover
+        raise OutputError(f"cannot encode {what} {str(path)!r}")
+    return atomic_write_bytes(path, buf.tobytes(), what)
+
+
 def _show(args: argparse.Namespace) -> int:
+    out = check_output_path(args.out, "figure")  # before the (slow) model building
     model, session = _load(args)
     images = None if session is None else (session.before, session.after)
     fig = render_board_figure(model, images)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp-{uuid.uuid4().hex[:8]}.png")
-    if not cv2.imwrite(str(tmp), fig):
-        raise InputError("cannot write the figure", source=str(out))
-    os.replace(tmp, out)
+    write_png(out, fig)
     b = model.board
     print(
         f"{out}: {b.n_quadrangles} quadrangles, {b.n_candidates} candidates, {b.n_kept} kept"
@@ -83,8 +92,8 @@ def _poly(img: np.ndarray, pts: list | None, color: tuple, width: int = 1) -> No
     if pts is None:
         return
     p = np.asarray(pts, dtype=np.float64)
-    if not np.all(np.isfinite(p)):
-        return
+    if not np.all(np.isfinite(p)) or np.max(np.abs(p), initial=0.0) > _MAX_PX:
+        return  # behind the camera, or too far off the picture for int32 pixels
     cv2.polylines(img, [np.rint(p).astype(np.int32)], True, color, width, cv2.LINE_AA)
 
 
@@ -94,14 +103,39 @@ def _label(img: np.ndarray, text: str) -> None:
 
 
 def _patch(model) -> np.ndarray | None:  # noqa: ANN001
+    """The board's appearance patch (BGR), its size checked from the PNG header before it
+    is decoded; None when there is none or it is not a PNG."""
     png = model.board.appearance_png
     if not png:
         return None
     try:
-        buf = np.frombuffer(base64.b64decode(png), np.uint8)
-        return cv2.imdecode(buf, cv2.IMREAD_COLOR)
-    except (ValueError, cv2.error):
+        raw = base64.b64decode(png, validate=True)
+        w, h = png_size(raw)
+    except (ValueError, binascii.Error):
         return None
+    if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
+        raise InputError(
+            f"the appearance patch is {w}x{h} pixels; at most {MAX_IMAGE_PIXELS} are decoded",
+            field="board.appearance_png",
+        )
+    try:
+        return cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error:
+        return None
+
+
+def _bgr(image: np.ndarray) -> np.ndarray:
+    """A 3-channel 8-bit copy of a session image (grey, grey with a channel axis, BGR, BGRA)."""
+    im = np.asarray(image)
+    channels = im.shape[2] if im.ndim == 3 else 1
+    if im.dtype != np.uint8 or im.ndim not in (2, 3) or channels not in (1, 3, 4) or im.size == 0:
+        raise InputError(f"expected an 8-bit (H, W[, 1|3|4]) image, got {im.dtype} {im.shape}",
+                         field="images")
+    if im.ndim == 2 or im.shape[2] == 1:
+        return cv2.cvtColor(im.reshape(im.shape[:2]), cv2.COLOR_GRAY2BGR)
+    if im.shape[2] == 4:
+        return cv2.cvtColor(im, cv2.COLOR_BGRA2BGR)
+    return im.copy()
 
 
 def _paste(canvas: np.ndarray, patch: np.ndarray | None) -> None:
@@ -128,9 +162,13 @@ def render_board_figure(
         from imfurn.perception import segments
         from imfurn.perception.select import EDGE_CANNY, edge_field
 
-        before, after = (
-            cv2.cvtColor(im, cv2.COLOR_GRAY2BGR) if im.ndim == 2 else im.copy() for im in images
-        )
+        before, after = (_bgr(im) for im in images)
+        if before.shape != after.shape:
+            raise InputError(
+                f"the before image is {before.shape[1]}x{before.shape[0]} pixels, the after "
+                f"image {after.shape[1]}x{after.shape[0]}; they must be the same size",
+                field="images",
+            )
         p1 = before.copy()
         for x1, y1, x2, y2 in segments(before, min_length=8.0):
             cv2.line(p1, (int(x1), int(y1)), (int(x2), int(y2)), _RED, 1, cv2.LINE_AA)

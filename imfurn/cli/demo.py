@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, seed
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -21,9 +21,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kind", action="append", default=None,
                    help="a kind to run (repeatable; default: every installed kind)")
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (a non-negative integer)")
     p.add_argument("--out", default="imfurn-demo", help="report folder (default: imfurn-demo)")
     p.set_defaults(handler=_demo)
+
+
 
 
 def _demo(args: argparse.Namespace) -> int:

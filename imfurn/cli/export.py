@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from imfurn._files import atomic_write_text
+from imfurn._files import atomic_write_text, check_output_path
 from imfurn.cli._common import EXIT_OK, read_model
 
 
@@ -25,9 +25,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     from imfurn.export import joint_from_motion, to_urdf
 
+    check_output_path(args.out, "URDF")  # before any work
     model = read_model(args.model)
-    text = to_urdf(model, name=args.name)
-    out = atomic_write_text(args.out, text)
     j = joint_from_motion(model)
+    text = to_urdf(model, name=args.name)
+    out = atomic_write_text(args.out, text, "URDF")
     print(f"wrote {out} ({model.kind}: {j.type} joint, {j.lower:.3f} .. {j.upper:.3f})")
     return EXIT_OK
