@@ -20,14 +20,14 @@ __all__ = ["CameraIntrinsics", "look_at", "project"]
 class CameraIntrinsics(BaseModel):
     """Pinhole intrinsics (pixels) of a distortion-free camera; defaults: a 640x480 webcam."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     fx: float = Field(525.0, gt=0.0)
     fy: float = Field(525.0, gt=0.0)
     cx: float = 319.5
     cy: float = 239.5
-    width: int = Field(640, gt=0)
-    height: int = Field(480, gt=0)
+    width: int = Field(640, gt=0, le=100_000)
+    height: int = Field(480, gt=0, le=100_000)
 
     @property
     def K(self) -> np.ndarray:

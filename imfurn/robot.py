@@ -34,8 +34,9 @@ instance per thread.
 from __future__ import annotations
 
 import functools
-import json
 import math
+import os
+import stat
 import sys
 import tomllib
 from collections.abc import Mapping
@@ -56,6 +57,7 @@ from pydantic import (
     model_validator,
 )
 
+from imfurn._files import check_regular_file, loads_json
 from imfurn.errors import FormatError, InputError, RobotError
 
 __all__ = [
@@ -78,6 +80,10 @@ BUNDLED_SPEC = "imfurn_katana.json"
 """File name of the default robot's spec inside ``imfurn/robots/``."""
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
+#: largest robot spec file read (a spec is a few kilobytes)
+MAX_SPEC_BYTES = 16 * 1024 * 1024
+#: largest URDF file handed to pinocchio
+MAX_URDF_BYTES = 256 * 1024 * 1024
 _ERD_SUBDIR = ("cmeel.prefix", "share", "example-robot-data", "robots")
 
 FloatArray = npt.NDArray[np.float64]
@@ -94,7 +100,7 @@ class FrameMount(BaseModel):
     ``rpy`` is roll-pitch-yaw in radians as in URDF (``R = Rz(yaw) Ry(pitch) Rx(roll)``).
     """
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     parent: str
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -116,7 +122,8 @@ class RobotSpec(BaseModel):
     joints).  Names are checked against the URDF by :class:`MobileManipulator`.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    # every number finite: an infinite footprint or a NaN locked joint is a broken spec
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str = Field(min_length=1, description="Robot name.")
     urdf: str = Field(
@@ -206,23 +213,27 @@ class RobotSpec(BaseModel):
         (the message names the file and the field) and :class:`~imfurn.errors.RobotError` when
         the URDF file does not exist.
         """
-        path = Path(path)
+        if "\0" in str(path):
+            raise FormatError("a robot spec path cannot contain a NUL character", source=repr(path))
+        path = check_regular_file(path, "robot spec", max_bytes=MAX_SPEC_BYTES)
+        suffix = path.suffix.lower()
+        if suffix not in (".json", ".toml"):
+            raise FormatError(
+                f"unknown robot spec format {suffix!r} (use .json or .toml)", source=str(path)
+            )
         try:
             raw = path.read_bytes()
         except OSError as exc:
             raise FormatError(f"cannot read robot spec: {exc.strerror}", source=str(path)) from exc
-        suffix = path.suffix.lower()
-        try:
-            if suffix == ".json":
-                data = json.loads(raw)
-            elif suffix == ".toml":
-                data = tomllib.loads(raw.decode("utf-8"))
-            else:
-                raise FormatError(
-                    f"unknown robot spec format {suffix!r} (use .json or .toml)", source=str(path)
-                )
-        except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise FormatError(f"not valid {suffix[1:].upper()}: {exc}", source=str(path)) from exc
+        if suffix == ".json":
+            data = loads_json(raw, str(path), what="robot spec")
+        else:
+            try:
+                data = tomllib.loads(raw.decode("utf-8").removeprefix("\ufeff"))
+            except UnicodeDecodeError as exc:
+                raise FormatError(f"not UTF-8 text: {exc}", source=str(path)) from exc
+            except (ValueError, RecursionError) as exc:  # TOMLDecodeError, a huge integer
+                raise FormatError(f"not valid TOML: {exc}", source=str(path)) from exc
         spec = cls.from_mapping(data, base_dir=path.resolve().parent, source=str(path))
         spec.urdf_path()  # fail early on a missing URDF
         return spec
@@ -268,10 +279,28 @@ class RobotSpec(BaseModel):
         return self._source or f"<RobotSpec {self.name!r}>"
 
     def urdf_path(self) -> Path:
-        """The URDF file, resolved; raises :class:`~imfurn.errors.RobotError` if missing."""
+        """The URDF file, resolved; raises :class:`~imfurn.errors.RobotError` if it is missing,
+        not a regular file (a FIFO would block the URDF parser) or larger than
+        :data:`MAX_URDF_BYTES`."""
+        where = f"{self.source}: field 'urdf'"
+        if "\0" in self.urdf:
+            raise RobotError(f"{where}: a path cannot contain a NUL character")
         path = resolve_urdf(self.urdf, self._base_dir, source=self.source)
-        if not path.is_file():
-            raise RobotError(f"{self.source}: field 'urdf': URDF file not found: {path}")
+        try:
+            st = os.stat(path)
+        except (FileNotFoundError, NotADirectoryError):
+            raise RobotError(f"{where}: URDF file not found: {path}") from None
+        except (OSError, ValueError) as exc:
+            reason = getattr(exc, "strerror", None) or exc
+            raise RobotError(f"{where}: cannot read the URDF {path}: {reason}") from exc
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise RobotError(f"{where}: the URDF {path} must be a regular file, this is {kind}")
+        if st.st_size > MAX_URDF_BYTES:
+            raise RobotError(
+                f"{where}: the URDF {path} is {st.st_size} bytes, more than the "
+                f"{MAX_URDF_BYTES} allowed"
+            )
         return path
 
     def resolved(self) -> RobotSpec:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import time
 import warnings
 import xml.etree.ElementTree as ET
@@ -210,6 +212,13 @@ def test_names_unknown_to_the_urdf_are_robot_errors(
         ({"wheels": 2}, "wheels"),
         ({"base": "legs"}, "base"),
         ({"footprint_radius": -0.1}, "footprint_radius"),
+        ({"footprint_radius": 0.0}, "footprint_radius"),
+        ({"footprint_radius": float("inf")}, "footprint_radius"),
+        ({"footprint_radius": float("nan")}, "footprint_radius"),
+        ({"locked_joints": {"laser_tilt_joint": float("nan")}}, "locked_joints"),
+        ({"home": {"arm_joint_1": float("inf")}}, "home"),
+        ({"extra_frames": {"tcp": {"parent": "hand", "xyz": [0, 0, float("nan")]}}},
+         "extra_frames"),
         ({"arm_joints": []}, "arm_joints"),
         ({"arm_joints": ["arm_joint_1", "arm_joint_1"]}, "arm_joints"),
         ({"joint_limits": {"arm_joint_1": [1.0, -1.0]}}, "joint_limits"),
@@ -234,6 +243,56 @@ def test_unparsable_and_unknown_files(tmp_path: Path) -> None:
         with pytest.raises(FormatError, match=name):
             RobotSpec.load(tmp_path / name)
     assert issubclass(FormatError, ImfurnError) and issubclass(RobotError, ImfurnError)
+
+
+def test_hostile_spec_files_are_format_errors(tmp_path: Path) -> None:
+    """Deep nesting, huge integers, a BOM: a clean FormatError naming the file, never a
+    RecursionError / ValueError from the parser."""
+    cases = {
+        "deep.json": "[" * 100_000,
+        "bigint.json": '{"name": "r", "footprint_radius": ' + "9" * 5000 + "}",
+        "deep.toml": "a = " + "[" * 100_000,
+        "bigint.toml": "a = " + "9" * 5000,
+        "binary.toml": b"\xff\xfe\x00name",
+    }
+    for name, text in cases.items():
+        path = tmp_path / name
+        if isinstance(text, bytes):
+            path.write_bytes(text)
+        else:
+            path.write_text(text)
+        with pytest.raises(FormatError, match=name):
+            RobotSpec.load(path)
+    bom = _write_spec(tmp_path)
+    bom.write_bytes(b"\xef\xbb\xbf" + bom.read_bytes())
+    assert RobotSpec.load(bom).name == "imfurn_katana"
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_fifos_are_refused_not_read(tmp_path: Path) -> None:
+    """A FIFO as the spec or as its URDF would block forever: refused from its type."""
+    fifo = tmp_path / "robot.json"
+    os.mkfifo(fifo)
+    os.mkfifo(tmp_path / "robot.urdf")
+
+    def hang(*_a):
+        pytest.fail("blocked on a FIFO")  # not an OSError: no handler may catch it
+
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(10)
+    try:
+        with pytest.raises(FormatError, match="regular file") as info:
+            RobotSpec.load(fifo)
+        assert "robot.json" in str(info.value)
+        spec = _write_spec(tmp_path, urdf="robot.urdf")
+        with pytest.raises(RobotError, match=r"'urdf'.*robot\.urdf.*regular file"):
+            RobotSpec.load(spec)
+        with pytest.raises(RobotError, match="regular file"):
+            _write_spec(tmp_path, urdf=str(tmp_path))  # a folder
+            RobotSpec.load(tmp_path / "bad.json")
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
 
 
 def test_bundled_urdf_loads_without_warnings(capfd) -> None:

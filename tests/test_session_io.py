@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,8 @@ from imfurn.errors import FormatError, ImfurnError, InputError
 from imfurn.io.session import MANIFEST, TeachSession, session_json_schema
 from imfurn.sim import simulate_session
 
+from .helpers import edit_manifest, schema_semantics
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -20,20 +21,6 @@ REPO = Path(__file__).resolve().parents[1]
 def bundle(tmp_path_factory) -> Path:
     session, _truth = simulate_session("drawer", seed=3)
     return session.save(tmp_path_factory.mktemp("bundles") / "drawer")
-
-
-@pytest.fixture
-def copy(bundle, tmp_path) -> Path:
-    out = tmp_path / "copy"
-    shutil.copytree(bundle, out)
-    return out
-
-
-def edit_manifest(folder: Path, fn) -> None:
-    path = folder / MANIFEST
-    data = json.loads(path.read_text())
-    fn(data)
-    path.write_text(json.dumps(data))
 
 
 def test_round_trip(bundle, tmp_path) -> None:
@@ -64,7 +51,9 @@ def test_published_session_schema_is_current() -> None:
     path = REPO / "docs" / "schema" / "session.schema.json"
     fix = "python -c 'from imfurn.io.session import write_session_schema as w; w()'"
     assert path.exists(), f"run: {fix}"
-    assert json.loads(path.read_text()) == json.loads(json.dumps(session_json_schema())), fix
+    published = json.loads(path.read_text())
+    current = json.loads(json.dumps(session_json_schema()))
+    assert schema_semantics(published) == schema_semantics(current), fix
 
 
 def test_save_refuses_to_overwrite(bundle) -> None:

@@ -6,9 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from imfurn._files import atomic_write_text
-from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK
-from imfurn.errors import InputError, NoKindFits
+from imfurn._files import atomic_write_text, check_output_path
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, seed
+from imfurn.errors import NoKindFits
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +20,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "DIR/teaching.png (top view with the phases, and the two camera images).",
     )
     p.add_argument("kind", help="furniture kind (see `imfurn plugins`)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same session)")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="random seed >= 0 (same seed, same session)")
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
     p.add_argument("--out", default=None, help="bundle folder (default: session-KIND-SEED)")
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
@@ -46,7 +47,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag folder")
     p.add_argument("--out", required=True, help="bundle folder to write")
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
-    p.add_argument("--period", type=float, default=0.3, help="sampling period, s")
+    p.add_argument("--period", type=float, default=0.3,
+                   help="sampling period, s (0.001 to 60)")
     p.add_argument("--kind", default=None, help="furniture kind, when known")
     for field, default in BAG_TOPICS.items():
         p.add_argument(f"--{field.replace('_', '-')}", default=default,
@@ -67,10 +69,9 @@ BAG_TOPICS = {
 
 def _import_bag(args: argparse.Namespace) -> int:
     from imfurn.io.rosbag import BagTopics, session_from_bag
+    from imfurn.io.session import check_bundle_target
 
-    out = Path(args.out)
-    if out.exists():
-        raise InputError("already exists", source=str(out))
+    out = check_bundle_target(args.out, hint="choose another --out")
     topics = BagTopics(**{k: getattr(args, k) for k in BAG_TOPICS})
     session = session_from_bag(args.bag, robot=args.robot, topics=topics, period=args.period,
                                kind=args.kind)
@@ -80,12 +81,19 @@ def _import_bag(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from imfurn.io.session import check_bundle_target
+    from imfurn.plugins import default_registry
     from imfurn.session_figure import teaching_figure
     from imfurn.sim import simulate_session
 
-    out = Path(args.out or f"session-{args.kind}-{args.seed}")
-    if out.exists() and not args.force:
-        raise InputError("already exists (pass --force to replace it)", source=str(out))
+    reg = default_registry()
+    if args.kind not in reg.kinds():
+        reg.owner(args.kind)  # UnknownKind, before the default --out is built from the name
+    out = check_bundle_target(
+        args.out or f"session-{args.kind}-{args.seed}",
+        overwrite=args.force,
+        hint="pass --force to replace it",
+    )
     session, truth = simulate_session(args.kind, seed=args.seed, robot=args.robot)
     session.save(out, overwrite=args.force)
     fig = teaching_figure(session, truth.teach.phases, out / "teaching.png")
@@ -103,15 +111,16 @@ def _model(args: argparse.Namespace) -> int:
     from imfurn.modeling import build_model
 
     bundle = Path(args.bundle)
+    out = Path(args.out) if args.out else bundle / "model.json"
     session = TeachSession.load(bundle)
+    check_output_path(out, "model")
     try:
         model = build_model(session, kind=args.kind, source=str(bundle))
     except NoKindFits as exc:
         print(f"imfurn: {bundle}: {exc}", file=sys.stderr)
         return EXIT_NO_KIND
-    out = Path(args.out) if args.out else bundle / "model.json"
     text = model.model_dump_json(indent=1)
-    atomic_write_text(out, text + "\n")
+    atomic_write_text(out, text + "\n", "model")
     if args.json:
         print(text)
         return EXIT_OK

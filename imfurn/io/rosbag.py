@@ -15,24 +15,64 @@ What is read (topic names are :class:`BagTopics`; message types as in ROS):
 Joint states and odometry are resampled onto a common clock every ``period`` seconds (linear
 interpolation; yaw unwrapped), the span both cover; each capture and the scan are attached to the
 sample nearest their stamp.  Times are header stamps (the bag's receive time where a stamp is 0).
+
+Every field is checked before it is used: ``period`` lies in [:data:`MIN_PERIOD`,
+:data:`MAX_PERIOD`] and gives at most :data:`MAX_SAMPLES` samples; an image's ``data`` holds
+``height x step`` bytes and at most :data:`~imfurn._files.MAX_IMAGE_PIXELS` pixels of the
+CameraInfo's size; a cloud holds at most :data:`~imfurn.io.session.MAX_SCAN_POINTS` points, its
+``data`` the bytes its ``height``, ``row_step`` and ``point_step`` say and each of ``x, y, z``
+lies inside a point; ``K`` is finite with positive focal lengths; joint positions lie within the
+URDF's limits up to :data:`~imfurn.io.session.JOINT_LIMIT_TOLERANCE_RAD` (``_M`` for prismatic
+joints); a gripper joint a hair below 0 (at most :data:`GRIPPER_SLACK` m) is read as closed.
+Points of an unorganised cloud (``height`` 1) that are NaN in x, y and z are dropped.
 """
 
 from __future__ import annotations
 
+import io
+import math
+import os
+import stat
+import warnings
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationError
 
+from imfurn._files import MAX_IMAGE_PIXELS
 from imfurn.camera import CameraIntrinsics
 from imfurn.errors import FormatError, InputError
-from imfurn.io.session import TeachSession, robot_reference
+from imfurn.io.session import (
+    MAX_SCAN_POINTS,
+    TeachSession,
+    _check_points,
+    _limit_violation,
+    robot_reference,
+)
 from imfurn.models import TeachLog, TeachSample
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
-__all__ = ["BagTopics", "session_from_bag"]
+__all__ = ["GRIPPER_SLACK", "MAX_PERIOD", "MAX_SAMPLES", "MIN_PERIOD", "BagTopics",
+           "session_from_bag"]
+
+MIN_PERIOD = 1e-3
+"""Shortest resampling period accepted, s."""
+MAX_PERIOD = 60.0
+"""Longest resampling period accepted, s."""
+MAX_SAMPLES = 200_000
+"""Most resampled samples a bag may give (a longer bag needs a longer period)."""
+GRIPPER_SLACK = 1e-3
+"""How far (m) below 0 a gripper joint may read and still count as closed (0)."""
+
+_MSG_TYPES = {
+    "joint_states": ("sensor_msgs/msg/JointState",),
+    "odometry": ("nav_msgs/msg/Odometry",),
+    "image": ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"),
+    "camera_info": ("sensor_msgs/msg/CameraInfo",),
+    "points": ("sensor_msgs/msg/PointCloud2",),
+}
 
 
 class BagTopics(BaseModel):
@@ -62,42 +102,148 @@ def _yaw(q: Any) -> float:
     return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y**2 + q.z**2)))
 
 
-def _image(msg: Any, source: str) -> np.ndarray:
+def _check_size(w: int, h: int, k: CameraIntrinsics, source: str, field: str, index: int) -> None:
+    if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
+        raise FormatError(
+            f"image of {w}x{h} pixels: need 1 to {MAX_IMAGE_PIXELS} pixels",
+            source=source, field=field, index=index,
+        )
+    if (w, h) != (k.width, k.height):
+        raise FormatError(
+            f"image is {w}x{h} pixels but the camera intrinsics say {k.width}x{k.height}",
+            source=source, field=field, index=index,
+        )
+
+
+def _image(msg: Any, source: str, topic: str, index: int, k: CameraIntrinsics) -> np.ndarray:
+    """The image of an Image or CompressedImage message, its size checked before decoding."""
     if hasattr(msg, "format"):  # CompressedImage
-        img = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-        if img is None:
-            raise FormatError("a CompressedImage that does not decode", source=source)
+        from PIL import Image, UnidentifiedImageError  # matplotlib's dependency
+
+        data = np.asarray(msg.data, dtype=np.uint8)
+        try:
+            with warnings.catch_warnings():  # the size is checked below
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                with Image.open(io.BytesIO(data.tobytes())) as im:
+                    w, h = im.size
+        except (UnidentifiedImageError, OSError, ValueError, SyntaxError,
+                Image.DecompressionBombError) as exc:
+            raise FormatError(f"a CompressedImage that does not decode: {exc}", source=source,
+                              field=f"{topic}.data", index=index) from exc
+        _check_size(w, h, k, source, f"{topic}.data", index)
+        img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        if img is None or img.shape[:2] != (h, w):
+            raise FormatError("a CompressedImage that does not decode", source=source,
+                              field=f"{topic}.data", index=index)
         return img
-    enc = msg.encoding.lower()
-    data = np.asarray(msg.data, dtype=np.uint8)
+    enc = str(msg.encoding).lower()
     channels = {"bgr8": 3, "rgb8": 3, "mono8": 1}.get(enc)
     if channels is None:
         raise FormatError(f"image encoding {msg.encoding!r} is not bgr8, rgb8 or mono8",
-                          source=source, field="encoding")
-    rows = data.reshape(msg.height, msg.step)[:, : msg.width * channels]
-    img = rows.reshape(msg.height, msg.width, channels)
+                          source=source, field=f"{topic}.encoding", index=index)
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    _check_size(w, h, k, source, f"{topic}.width", index)
+    if step < w * channels:
+        raise FormatError(f"step {step} is less than width x {channels} = {w * channels} bytes",
+                          source=source, field=f"{topic}.step", index=index)
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    if data.size < h * step:
+        raise FormatError(f"data holds {data.size} bytes but height x step is {h * step}",
+                          source=source, field=f"{topic}.data", index=index)
+    rows = data[: h * step].reshape(h, step)[:, : w * channels]
+    img = rows.reshape(h, w, channels)
     if enc == "rgb8":
         img = img[..., ::-1]
     return np.ascontiguousarray(img if channels == 3 else img[..., 0])
 
 
-def _cloud(msg: Any, source: str) -> np.ndarray:
+def _cloud(msg: Any, source: str, topic: str) -> np.ndarray:
+    """(height, width, 3) points of an organised cloud, (M, 3) of an unorganised one."""
     types = {7: np.float32, 8: np.float64}
     fields = {f.name: f for f in msg.fields}
     if not {"x", "y", "z"} <= set(fields):
-        raise FormatError("a PointCloud2 without x, y, z fields", source=source, field="fields")
-    n = msg.width * msg.height
-    raw = np.asarray(msg.data, dtype=np.uint8)
-    out = np.empty((n, 3))
+        raise FormatError("a PointCloud2 without x, y, z fields", source=source,
+                          field=f"{topic}.fields")
+    h, w = int(msg.height), int(msg.width)
+    ps, rs = int(msg.point_step), int(msg.row_step)
+    if h <= 0 or w <= 0:
+        raise FormatError(f"an empty point cloud ({w}x{h})", source=source,
+                          field=f"{topic}.width")
+    if h * w > MAX_SCAN_POINTS:
+        raise FormatError(f"a cloud of {h * w} points; at most {MAX_SCAN_POINTS} are read",
+                          source=source, field=f"{topic}.width")
+    if ps <= 0:
+        raise FormatError(f"point_step {ps} must be positive", source=source,
+                          field=f"{topic}.point_step")
+    if rs == 0 and h == 1:  # some drivers leave it unset for a single row
+        rs = w * ps
+    if rs < w * ps:
+        raise FormatError(f"row_step {rs} is less than width x point_step = {w * ps}",
+                          source=source, field=f"{topic}.row_step")
+    raw = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    need = (h - 1) * rs + w * ps
+    if raw.size < need:
+        raise FormatError(f"data holds {raw.size} bytes but height, width, point_step and "
+                          f"row_step need {need}", source=source, field=f"{topic}.data")
+    out = np.empty((h, w, 3))
     for k, name in enumerate("xyz"):
         f = fields[name]
         if f.datatype not in types:
             raise FormatError(f"field {name} is not float32 or float64", source=source,
-                              field=f"fields.{name}")
+                              field=f"{topic}.fields.{name}")
         dt = np.dtype(types[f.datatype]).newbyteorder(">" if msg.is_bigendian else "<")
-        out[:, k] = np.ndarray((n,), dtype=dt, buffer=raw, offset=f.offset,
-                               strides=(msg.point_step,))
-    return out.reshape(msg.height, msg.width, 3) if msg.height > 1 else out
+        off = int(f.offset)
+        if off < 0 or off + dt.itemsize > ps:
+            raise FormatError(f"field {name} at offset {off} does not fit in a point of "
+                              f"{ps} bytes", source=source, field=f"{topic}.fields.{name}.offset")
+        out[..., k] = np.ndarray((h, w), dtype=dt, buffer=raw, offset=off, strides=(rs, ps))
+    if h > 1:
+        return _check_points(out, source)
+    pts = out[0]
+    return _check_points(pts[~np.isnan(pts).all(axis=1)], source)
+
+
+def _intrinsics(info: Any, source: str, topic: str) -> CameraIntrinsics:
+    """The intrinsics of a CameraInfo (ROS 2 ``k``, ROS 1 ``K``), every value checked."""
+    K = info.k if hasattr(info, "k") else getattr(info, "K", None)
+    try:
+        K = np.asarray(K, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"K is not 9 numbers: {exc}", source=source, field=f"{topic}.k") from exc
+    if K.size != 9:
+        raise FormatError(f"K has {K.size} values, not 9", source=source, field=f"{topic}.k")
+    fx, fy, cx, cy = (float(K[i]) for i in (0, 4, 2, 5))
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)):
+        raise FormatError(f"K = {K.tolist()} is not finite", source=source, field=f"{topic}.k")
+    if not (fx > 0 and fy > 0):
+        raise FormatError(f"focal lengths K[0] = {fx:g}, K[4] = {fy:g} must be positive (is the "
+                          "camera calibrated?)", source=source, field=f"{topic}.k")
+    w, h = int(info.width), int(info.height)
+    if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
+        raise FormatError(f"image size {w}x{h}: need 1 to {MAX_IMAGE_PIXELS} pixels",
+                          source=source, field=f"{topic}.width")
+    return CameraIntrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=w, height=h)
+
+
+def _check_bag_path(path: Path) -> None:
+    """A bag file, or a ROS 2 bag folder of regular files: a FIFO would block the reader."""
+    src = str(path)
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        raise FormatError("no such bag file or folder", source=src) from None
+    except (OSError, ValueError) as exc:
+        raise FormatError(f"cannot read the bag: {exc}", source=src) from exc
+    if stat.S_ISDIR(st.st_mode):
+        try:
+            entries = list(os.scandir(path))
+        except OSError as exc:
+            raise FormatError(f"cannot read the bag: {exc.strerror}", source=src) from exc
+        for e in entries:
+            if not (e.is_file() or e.is_dir()):
+                raise FormatError("a bag's files must be regular files", source=e.path)
+    elif not stat.S_ISREG(st.st_mode):
+        raise FormatError("a bag must be a regular file or a ROS 2 bag folder", source=src)
 
 
 def session_from_bag(
@@ -121,18 +267,31 @@ def session_from_bag(
     except ImportError as exc:  # pragma: no cover - the optional extra
         raise InputError("reading bags needs the optional extra: pip install 'imfurn[ros]'",
                          source=str(path)) from exc
+    if isinstance(period, bool) or not isinstance(period, (int, float)):
+        raise InputError(f"{period!r} is not a number (s)", field="period")
+    if not MIN_PERIOD <= period <= MAX_PERIOD:
+        raise InputError(f"{period} s is outside [{MIN_PERIOD:g}, {MAX_PERIOD:g}] s",
+                         field="period")
+    period = float(period)
     topics = topics or BagTopics()
+    if intrinsics is None and not topics.camera_info:
+        raise InputError("without a camera_info topic the intrinsics must be given",
+                         field="intrinsics")
     spec = robot if isinstance(robot, RobotSpec) else (
         RobotSpec.load(robot) if robot is not None else bundled_robot_spec()
     )
     model = MobileManipulator(spec)
-    if not period > 0:
-        raise InputError("must be positive", field="period")
     src = str(path)
+    _check_bag_path(Path(path))
     wanted = {"joint_states": topics.joint_states, "odometry": topics.odometry,
               "image": topics.image, "points": topics.points}
     if topics.camera_info and intrinsics is None:
         wanted["camera_info"] = topics.camera_info
+    for key, topic in wanted.items():
+        other = next(k for k, t in wanted.items() if t == topic)
+        if other != key:
+            raise InputError(f"topic {topic!r} is given for both {other} and {key}",
+                             field=f"topics.{key}")
     series: dict[str, list[tuple[float, Any]]] = {k: [] for k in wanted}
     try:
         with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as rd:
@@ -145,6 +304,13 @@ def session_from_bag(
                     )
             by_topic = {t: k for k, t in wanted.items()}
             conns = [c for c in rd.connections if c.topic in by_topic]
+            for c in conns:
+                key = by_topic[c.topic]
+                if c.msgtype not in _MSG_TYPES[key]:
+                    raise FormatError(
+                        f"topic {c.topic!r} carries {c.msgtype}, not "
+                        f"{' or '.join(_MSG_TYPES[key])}", source=src, field=f"topics.{key}",
+                    )
             for conn, ns, raw in rd.messages(connections=conns):
                 key = by_topic[conn.topic]
                 if key == "points" and series[key]:
@@ -166,21 +332,44 @@ def session_from_bag(
     t0, t1 = max(js[0][0], odo[0][0]), min(js[-1][0], odo[-1][0])
     if not t1 > t0:
         raise FormatError("joint states and odometry do not overlap in time", source=src)
-    grid = np.arange(t0, t1 + 1e-9, period)
-    joint_cols: dict[str, tuple[list[float], list[float]]] = {}
+    n_grid = math.floor((t1 - t0) / period + 1e-9) + 1
+    if n_grid < 2:
+        raise FormatError(f"joint states and odometry overlap for {t1 - t0:.3g} s, less than "
+                          f"one period ({period:g} s)", source=src, field="period")
+    if n_grid > MAX_SAMPLES:
+        raise FormatError(f"{t1 - t0:.6g} s every {period:g} s would give {n_grid} samples; at "
+                          f"most {MAX_SAMPLES} (use a longer period)", source=src, field="period")
+    grid = t0 + period * np.arange(n_grid)
+    joint_cols: dict[str, tuple[list[float], list[float], list[int]]] = {}
     for i, (t, m) in enumerate(js):
         for n, p in zip(m.name, m.position, strict=False):
             if not np.isfinite(p):
                 raise FormatError(f"joint {n} position {p} is not finite", source=src,
                                   field=f"{topics.joint_states}.position", index=i)
-            joint_cols.setdefault(n, ([], []))
-            joint_cols[n][0].append(t)
-            joint_cols[n][1].append(float(p))
-    for n in names + ([topics.gripper_joint] if topics.gripper_joint else []):
+            col = joint_cols.setdefault(n, ([], [], []))
+            col[0].append(t)
+            col[1].append(float(p))
+            col[2].append(i)
+    wanted_joints = names + ([topics.gripper_joint] if topics.gripper_joint else [])
+    for n in wanted_joints:
         if n not in joint_cols:
             raise FormatError(f"joint {n!r} of robot {spec.name!r} is never in the joint states",
                               source=src, field=f"{topics.joint_states}.name")
-    jt = {n: np.interp(grid, *map(np.asarray, joint_cols[n])) for n in joint_cols}
+        hit = _limit_violation(model, n, np.asarray(joint_cols[n][1]))
+        if hit is not None:  # index: of the joint state message
+            raise FormatError(hit[1], source=src, field=f"{topics.joint_states}.position",
+                              index=joint_cols[n][2][hit[0]])
+    jt = {n: np.interp(grid, np.asarray(joint_cols[n][0]), np.asarray(joint_cols[n][1]))
+          for n in wanted_joints}
+    if topics.gripper_joint:
+        _, raw, msg_index = joint_cols[topics.gripper_joint]
+        g = np.asarray(raw)
+        if np.any(g < -GRIPPER_SLACK):
+            k = int(np.flatnonzero(g < -GRIPPER_SLACK)[0])
+            raise FormatError(f"gripper joint {topics.gripper_joint!r} reads {g[k]:g} m; an "
+                              "opening cannot be negative", source=src,
+                              field=f"{topics.joint_states}.position", index=msg_index[k])
+        jt[topics.gripper_joint] = np.maximum(jt[topics.gripper_joint], 0.0)
     ot = np.array([t for t, _ in odo])
     ox = np.array([m.pose.pose.position.x for _, m in odo])
     oy = np.array([m.pose.pose.position.y for _, m in odo])
@@ -190,15 +379,19 @@ def session_from_bag(
         raise FormatError("odometry is not finite", source=src,
                           field=f"{topics.odometry}.pose", index=bad)
     x, y, phi = (np.interp(grid, ot, v) for v in (ox, oy, oyaw))
-    samples = [
-        TeachSample(
-            t=float(grid[i] - grid[0]), x=float(x[i]), y=float(y[i]), phi=float(phi[i]),
-            joints={n: float(jt[n][i]) for n in names},
-            gripper=float(jt[topics.gripper_joint][i]) if topics.gripper_joint else None,
-        )
-        for i in range(len(grid))
-    ]
-    log = TeachLog(robot=robot_reference(spec), period=float(period), samples=samples)
+    try:
+        samples = [
+            TeachSample(
+                t=float(grid[i] - grid[0]), x=float(x[i]), y=float(y[i]), phi=float(phi[i]),
+                joints={n: float(jt[n][i]) for n in names},
+                gripper=float(jt[topics.gripper_joint][i]) if topics.gripper_joint else None,
+            )
+            for i in range(len(grid))
+        ]
+        log = TeachLog(robot=robot_reference(spec), period=period, samples=samples)
+    except ValidationError as exc:  # pragma: no cover - every value was checked above
+        raise FormatError(f"the resampled log is not valid: {exc.errors()[0]['msg']}",
+                          source=src) from exc
 
     def nearest(t: float) -> int:
         return int(np.clip(np.rint((t - grid[0]) / period), 0, len(grid) - 1))
@@ -207,13 +400,13 @@ def session_from_bag(
     if len(images) < 2:
         raise FormatError("needs at least two images (before and after teaching)",
                           source=src, field="topics.image")
-    before, after = _image(images[0][1], src), _image(images[-1][1], src)
     if intrinsics is None:
-        info = series["camera_info"][0][1]
-        K = np.asarray(info.k if hasattr(info, "k") else info.K, dtype=np.float64)  # ROS 2 / 1
-        K = K.reshape(3, 3)
-        intrinsics = CameraIntrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-                                      width=int(info.width), height=int(info.height))
+        if not series["camera_info"]:
+            raise FormatError("no CameraInfo message (or pass the intrinsics)", source=src,
+                              field="topics.camera_info")
+        intrinsics = _intrinsics(series["camera_info"][0][1], src, wanted["camera_info"])
+    before = _image(images[0][1], src, topics.image, 0, intrinsics)
+    after = _image(images[-1][1], src, topics.image, len(images) - 1, intrinsics)
     if not series["points"]:
         raise FormatError("no point cloud", source=src, field="topics.points")
     t_scan, cloud = series["points"][0]
@@ -223,7 +416,7 @@ def session_from_bag(
                           source=src, field=f"{topics.points}.header.frame_id")
     session = TeachSession.create(
         log=log, camera=intrinsics, before=before, after=after,
-        scan_points=_cloud(cloud, src), before_sample=nearest(images[0][0]),
+        scan_points=_cloud(cloud, src, topics.points), before_sample=nearest(images[0][0]),
         after_sample=nearest(images[-1][0]), scan_sample=nearest(t_scan),
         robot_spec=None if log.robot.startswith("package://") else spec.resolved(),
         kind=kind, metadata={"imported_from": Path(path).name, "topics": topics.model_dump()},

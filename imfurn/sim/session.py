@@ -344,6 +344,9 @@ def simulate_session(
     if info is None:
         reg.owner(kind)  # raises UnknownKind
     model, ref, embed = _robot_parts(robot)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise InputError(f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}",
+                         field="seed")
     rng = np.random.default_rng(seed)
     k = intrinsics or CameraIntrinsics()
     q_start = model.configuration(0.0, 0.0, 0.0)
