@@ -93,3 +93,10 @@ def test_unknown_kind_model(model_file, tmp_path, capsys) -> None:
     rc = main(["plan", str(other), "--furniture-pose", "0,0,0", "--out", str(tmp_path / "p.json")])
     assert rc == 2
     assert "flap_door" in capsys.readouterr().err
+
+
+def test_the_cli_step_bound_is_the_planner_s() -> None:
+    from imfurn.cli import plan as cli_plan
+    from imfurn.planning import planner
+
+    assert cli_plan.MAX_STEPS == planner.MAX_STEPS

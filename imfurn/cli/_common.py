@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,27 @@ def floats(text: str, n: int, names: str) -> tuple[float, ...]:
     if len(parts) != n or not np.all(np.isfinite(parts)):
         raise argparse.ArgumentTypeError(f"expected {n} finite numbers {names}, got {text!r}")
     return tuple(parts)
+
+
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type: a whole number in ``[lo, hi]``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be between {lo} and {hi}, got {value}")
+        return value
+
+    return parse
+
+
+#: the largest seed: keeps it a JSON int64 in a bundle's metadata
+MAX_SEED = 2**63 - 1
+#: an argparse type for ``--seed``
+seed = int_in(0, MAX_SEED)
 
 
 def vector(text: str) -> tuple[float, float, float]:

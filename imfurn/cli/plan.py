@@ -7,12 +7,27 @@ import json
 import math
 from pathlib import Path
 
-from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, floats, read_model
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, floats, int_in, read_model
+from imfurn.errors import InputError
+
+#: ``imfurn.planning.planner.MAX_STEPS``, repeated so that building the parser does not import
+#: the planner (pinocchio); a test checks that the two agree
+MAX_STEPS = 10_000
 
 
 def _pose3(text: str) -> tuple[float, float, float]:
     x, y, yaw = floats(text, 3, "X,Y,YAW")
     return x, y, yaw
+
+
+def _opening(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -40,13 +55,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         type=_pose3,
         default=None,
         metavar="X,Y,PHI",
-        help="robot start pose (default: 1.5 m in front of the furniture, facing it)",
+        help="robot start pose (default: 1.5 m in front of the furniture, facing it; at most "
+        "100 m from it)",
     )
     p.add_argument(
         "--opening",
-        type=float,
+        type=_opening,
         default=None,
-        help="target opening in m or rad (default: the taught range)",
+        help="target opening in m or rad (default: the taught range; at most pi rad for a "
+        "door, 3 m for a drawer or a sliding door)",
     )
     p.add_argument(
         "--c-mode",
@@ -54,12 +71,16 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default="fast",
         help="error-recovery manipulability: linearised (fast) or IK (exact)",
     )
-    p.add_argument("--steps", type=int, default=50, help="opening steps (default 50)")
+    p.add_argument(
+        "--steps", type=int_in(1, MAX_STEPS), default=50,
+        help=f"opening steps (default 50, at most {MAX_STEPS})"
+    )
     p.add_argument("--out", required=True, help="plan JSON file to write")
     p.add_argument(
         "--figure",
         default=None,
-        help="picture file (default: the plan file with .png; 'none' for no picture)",
+        help="picture file, its format from the extension (.png, .pdf, .svg, ...; default: "
+        "the plan file with .png; 'none' for no picture)",
     )
     p.set_defaults(handler=_plan)
 
@@ -67,16 +88,33 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def _plan(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from imfurn._files import check_output_path
     from imfurn.maps import Map2D
     from imfurn.planning import Planner, PlannerConfig, furniture_pose, plan_figure
+    from imfurn.planning.figure import check_figure_path
+    from imfurn.planning.planner import MAX_WORLD_COORD, check_start, check_target_opening
     from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
+    # every output is checked before the work: a plan is not computed to be thrown away
+    out = check_output_path(args.out, "plan")
+    fig: Path | None = None
+    if args.figure != "none":
+        fig = check_figure_path(Path(args.figure) if args.figure else out.with_suffix(".png"))
+        if fig.resolve() == out.resolve():
+            raise InputError("the picture would overwrite the plan file", field="--figure")
     model = read_model(args.model)
+    check_target_opening(model, args.opening, field="--opening")
     spec = RobotSpec.load(args.robot) if args.robot else bundled_robot_spec()
     robot = MobileManipulator(spec)
     world_map = Map2D.load(args.map) if args.map else Map2D()
+    if max(abs(args.furniture_pose[0]), abs(args.furniture_pose[1])) > MAX_WORLD_COORD:
+        raise InputError(
+            f"the furniture must stand within {MAX_WORLD_COORD:g} m of the world origin",
+            field="--furniture-pose",
+        )
     T_wf = furniture_pose(model, args.furniture_pose)
     if args.start is not None:
+        check_start(T_wf, args.start[:2], field="--start")
         q0 = robot.configuration(*args.start)
     else:
         n = T_wf[:2, 0] / max(float(np.linalg.norm(T_wf[:2, 0])), 1e-12)
@@ -84,13 +122,12 @@ def _plan(args: argparse.Namespace) -> int:
         q0 = robot.configuration(float(p[0]), float(p[1]), math.atan2(-n[1], -n[0]))
     cfg = PlannerConfig(c_mode=args.c_mode, n_steps=args.steps)
     plan = Planner(robot, world_map, cfg).plan(model, T_wf, q0, args.opening)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     plan.save(out)
     fig_note = ""
-    if args.figure != "none":
-        fig = Path(args.figure) if args.figure else out.with_suffix(".png")
-        plan_figure(plan, model, fig, world_map=world_map, footprint_radius=robot.footprint_radius)
+    if fig is not None:
+        fig = plan_figure(
+            plan, model, fig, world_map=world_map, footprint_radius=robot.footprint_radius
+        )
         fig_note = f" and {fig}"
     print(plan.summary())
     t = plan.timings

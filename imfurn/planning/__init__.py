@@ -8,21 +8,30 @@ Public API::
     plan_figure(plan, model, path)   # top view + clearance and C along the plan (PNG)
 """
 
-from imfurn.planning.figure import plan_figure
+from imfurn.planning.figure import check_figure_path, plan_figure
 from imfurn.planning.plan import Plan
 from imfurn.planning.planner import (
+    MAX_OPENING,
+    MAX_START_DISTANCE,
     Planner,
     PlannerConfig,
     TaskGeometry,
+    check_start,
+    check_target_opening,
     convex_signed_distance,
     furniture_pose,
 )
 
 __all__ = [
+    "MAX_OPENING",
+    "MAX_START_DISTANCE",
     "Plan",
     "Planner",
     "PlannerConfig",
     "TaskGeometry",
+    "check_figure_path",
+    "check_start",
+    "check_target_opening",
     "convex_signed_distance",
     "furniture_pose",
     "plan_figure",

@@ -7,12 +7,38 @@ from pathlib import Path
 
 import numpy as np
 
+from imfurn._files import atomic_write_with, check_output_path
+from imfurn.errors import InputError, OutputError
 from imfurn.maps import Map2D
 from imfurn.models import IMModel
 from imfurn.planning.plan import Plan
 from imfurn.plugins import KindRegistry, default_registry
 
-__all__ = ["plan_figure"]
+__all__ = ["FIGURE_FORMATS", "check_figure_path", "plan_figure"]
+
+#: picture formats :func:`plan_figure` writes (by file extension; none: PNG)
+FIGURE_FORMATS = ("png", "pdf", "svg", "svgz", "eps", "ps", "jpg", "jpeg", "tif", "tiff")
+
+
+def _figure_format(path: Path, field: str) -> str:
+    fmt = path.suffix[1:].lower() or "png"
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(
+            f"cannot write a picture as {path.suffix!r} ({str(path)!r}); use one of "
+            + ", ".join(f".{f}" for f in FIGURE_FORMATS),
+            field=field,
+        )
+    return fmt
+
+
+def check_figure_path(path: str | Path, *, field: str = "--figure") -> Path:
+    """``path`` if a picture can be written there: a format :func:`plan_figure` knows (from
+    the extension; none means PNG) at a writable place -- checked before any work
+    (:class:`~imfurn.errors.InputError` naming ``field``, or
+    :class:`~imfurn.errors.OutputError`)."""
+    path = check_output_path(path, "figure")
+    _figure_format(path, field)
+    return path
 
 
 def plan_figure(
@@ -26,18 +52,22 @@ def plan_figure(
     n_boards: int = 6,
     dpi: int = 110,
 ) -> Path:
-    """Draw ``plan`` for ``model`` to an image file ``path`` (PNG, or any format matplotlib
-    writes) and return the path.
+    """Draw ``plan`` for ``model`` to an image file ``path`` and return the path.
+
+    The format comes from the extension (:data:`FIGURE_FORMATS`; none: PNG, written to
+    ``path`` as given); the file is written to a temporary file renamed into place, so a
+    failure leaves nothing behind (:class:`~imfurn.errors.OutputError`).
 
     Left: top view (world frame, metres) -- the map's obstacles, the board's footprint at
     ``n_boards`` openings, the base path (approach, handling, store) with the footprint disc
     drawn every few poses, the hand path and the place point.  Right: platform clearance,
     error-recovery manipulability ``C`` and hand tracking error along the handling stream.
     """
-    import matplotlib
+    out = check_output_path(path, "figure")
+    fmt = _figure_format(out, "path")
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib
+    from matplotlib.figure import Figure  # not pyplot: no global figure to close on failure
     from matplotlib.patches import Circle, Polygon
 
     from imfurn.planning.planner import TaskGeometry
@@ -47,7 +77,7 @@ def plan_figure(
     task = TaskGeometry(model, T_wf, reg)
     rad = footprint_radius if footprint_radius is not None else 0.3
 
-    fig = plt.figure(figsize=(12, 6.5))
+    fig = Figure(figsize=(12, 6.5))
     ax = fig.add_axes((0.05, 0.08, 0.5, 0.84))
     ax.set_aspect("equal")
     ax.set_title(
@@ -61,7 +91,7 @@ def plan_figure(
                 ax.text(c[0], c[1], name, fontsize=7, ha="center", va="center", color="0.2")
     openings = np.linspace(0.0, plan.reached_opening or plan.target_opening, n_boards)
     quads = task.board_quads(openings)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     for i, q in enumerate(quads):
         ax.add_patch(
             Polygon(q, closed=True, fc=cmap(i / max(1, n_boards - 1)), ec="k", lw=0.5, alpha=0.8)
@@ -120,8 +150,12 @@ def plan_figure(
             a.axhline(100 * plan.config["clearance_min"], color="k", ls="--", lw=0.7)
         if k == 2:
             a.set_xlabel("opening step")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+
+    def write(tmp: Path) -> None:
+        try:
+            fig.savefig(tmp, dpi=dpi, format=fmt)
+        except (ValueError, RuntimeError) as exc:  # e.g. an image too large for the format
+            raise OutputError(f"cannot write figure {str(out)!r}: {exc}") from exc
+
+    atomic_write_with(out, write, "figure")
     return out

@@ -119,8 +119,10 @@ class Plan(BaseModel):
     # -- IO ----------------------------------------------------------------------------------
 
     def save(self, path: str | Path) -> None:
-        """Write the plan as JSON (temporary file renamed into place)."""
-        atomic_write_text(Path(path), self.model_dump_json(indent=1))
+        """Write the plan as JSON (temporary file renamed into place);
+        :class:`~imfurn.errors.OutputError` when ``path`` cannot be written (nothing is
+        left behind)."""
+        atomic_write_text(Path(path), self.model_dump_json(indent=1), "plan")
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:

@@ -75,16 +75,32 @@ from imfurn.plugins import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator
 
 __all__ = [
+    "MAX_OPENING",
+    "MAX_START_DISTANCE",
+    "MAX_STEPS",
+    "MAX_WORLD_COORD",
     "Planner",
     "PlannerConfig",
     "TaskGeometry",
-    "furniture_pose",
+    "check_start",
+    "check_target_opening",
     "convex_signed_distance",
+    "furniture_pose",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _NU_BASE = {"diff_drive": 2, "omni": 3, "none": 0}
+
+#: farthest the robot may start from the furniture frame's origin (m, horizontally): the
+#: approach drives and checks the whole way, so its cost grows with the distance
+MAX_START_DISTANCE = 100.0
+#: largest absolute world coordinate (m) of the furniture and the start pose
+MAX_WORLD_COORD = 1e6
+#: largest opening the planner is asked for, by joint type (rad for revolute, m for prismatic)
+MAX_OPENING = {"revolute": math.pi, "prismatic": 3.0}
+#: most opening steps
+MAX_STEPS = 10_000
 
 
 # --------------------------------------------------------------------------------------------
@@ -102,7 +118,7 @@ class PlannerConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    n_steps: int = Field(50, ge=1, description="opening steps")
+    n_steps: int = Field(50, ge=1, le=MAX_STEPS, description="opening steps")
     c_mode: CMode = "fast"
     error: ErrorModel = Field(default_factory=ErrorModel)
     lam: float = Field(1.0, ge=0, description="lambda of eq. 1")
@@ -216,6 +232,12 @@ def furniture_pose(model: IMModel, pose: Any) -> FloatArray:
         if not np.all(np.isfinite(arr)):
             raise InputError("furniture pose (X, Y, YAW) must be finite", field="furniture_pose")
         x, y, yaw = arr
+        if max(abs(x), abs(y)) > MAX_WORLD_COORD:
+            raise InputError(
+                f"furniture position must lie within {MAX_WORLD_COORD:g} m of the world origin, "
+                f"got ({x:g}, {y:g})",
+                field="furniture_pose",
+            )
         c, s = math.cos(yaw), math.sin(yaw)
         T = np.eye(4)
         T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
@@ -231,7 +253,56 @@ def furniture_pose(model: IMModel, pose: Any) -> FloatArray:
         raise InputError("furniture pose is not a rigid transform", field="furniture_pose")
     if R[2, 2] < 1.0 - 1e-6:
         raise InputError("the furniture frame's z axis must point up", field="furniture_pose")
+    if float(np.max(np.abs(arr[:3, 3]))) > MAX_WORLD_COORD:
+        raise InputError(
+            f"furniture position must lie within {MAX_WORLD_COORD:g} m of the world origin",
+            field="furniture_pose",
+        )
     return arr.copy()
+
+
+def check_target_opening(model: IMModel, target: float | None, *, field: str = "target") -> float:
+    """The opening to plan for: ``target``, or the model's taught upper end when None.
+
+    It must be finite, positive and at most :data:`MAX_OPENING` for the model's joint type
+    (rad or m); :class:`~imfurn.errors.InputError` naming ``field`` otherwise."""
+    art = model.articulation
+    limit = MAX_OPENING.get(art.joint_type, MAX_OPENING["prismatic"])
+    unit = "rad" if art.joint_type == "revolute" else "m"
+    if target is None:
+        value, what = art.q_range[1], "the model's taught opening (articulation.q_range)"
+    else:
+        value, what = target, "target opening"
+    try:
+        s = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a number, got {value!r}", field=field) from None
+    if not (math.isfinite(s) and 0.0 < s <= limit):
+        raise InputError(
+            f"{what} must be in (0, {limit:g}] {unit} for a {art.joint_type} joint, got {s:g}",
+            field=field,
+        )
+    return s
+
+
+def check_start(T_world_furniture: FloatArray, xy: Any, *, field: str = "q0") -> None:
+    """Refuse a start position ``xy`` (world, m) farther than :data:`MAX_START_DISTANCE`
+    from the furniture frame's origin or beyond :data:`MAX_WORLD_COORD`
+    (:class:`~imfurn.errors.InputError` naming ``field``)."""
+    p = np.asarray(xy, dtype=np.float64)[:2]
+    if not np.all(np.isfinite(p)) or float(np.max(np.abs(p))) > MAX_WORLD_COORD:
+        raise InputError(
+            f"start position must be finite and within {MAX_WORLD_COORD:g} m of the world "
+            f"origin, got {p.tolist()}",
+            field=field,
+        )
+    d = float(np.hypot(*(p - np.asarray(T_world_furniture, dtype=np.float64)[:2, 3])))
+    if d > MAX_START_DISTANCE:
+        raise InputError(
+            f"the start is {d:.4g} m from the furniture; at most {MAX_START_DISTANCE:g} m "
+            "is planned (drive closer first)",
+            field=field,
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -365,7 +436,24 @@ class TaskGeometry:
         grasp (prismatic).
         """
         if model.board.corners is not None:
-            return np.asarray(model.board.corners, dtype=np.float64).copy(), False
+            try:
+                C = np.array(model.board.corners, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(
+                    "the board's corners must be 4 points (x, y, z)", field="board.corners"
+                ) from None
+            if C.shape != (4, 3) or not np.all(np.isfinite(C)):
+                raise InputError(
+                    f"the board's corners must be 4 finite points (x, y, z), got shape {C.shape}",
+                    field="board.corners",
+                )
+            if float(np.hypot(*(C[1, :2] - C[0, :2]))) < 1e-3:
+                raise InputError(
+                    "the board's top edge (corners 0 to 1) must be at least 1 mm wide "
+                    "horizontally",
+                    field="board.corners",
+                )
+            return C, False
         art = model.articulation
         x, h2 = -0.03, 0.2
         if art.joint_type == "revolute" and art.radius is not None:
@@ -733,9 +821,11 @@ class Planner:
         """Plan approach, opening and store for ``model`` placed at ``furniture``.
 
         ``furniture`` is ``T_world_furniture`` (4x4) or ``(X, Y, YAW)`` (see
-        :func:`furniture_pose`); ``q0`` the robot's start state; ``target`` the opening to
-        reach (default: the taught range's upper end), clipped to neither end.  ``q_init``
-        forces the initial handling pose (its hand must be at the grasp).
+        :func:`furniture_pose`); ``q0`` the robot's start state, at most
+        :data:`MAX_START_DISTANCE` from the furniture (:func:`check_start`); ``target`` the
+        opening to reach (default: the taught range's upper end), clipped to neither end and
+        within :data:`MAX_OPENING` (:func:`check_target_opening`).  ``q_init`` forces the
+        initial handling pose (its hand must be at the grasp).
 
         Returns a :class:`Plan`; a plan that cannot be made is a failed Plan with a reason.
         Bad inputs raise :class:`~imfurn.errors.InputError`, an unknown kind
@@ -772,15 +862,13 @@ class Planner:
         cfg = self.config
         task = self.task(model, furniture)
         r = self.robot
-        q0 = np.asarray(q0, dtype=np.float64)
-        if q0.shape != (r.nq,) or not np.all(np.isfinite(q0)):
-            raise InputError(
-                f"start state must be a finite q of shape ({r.nq},), got {q0.shape}", field="q0"
-            )
+        q0 = _as_q(q0, r.nq, "q0")
+        check_start(task.T_world_furniture, q0[:2], field="q0")
+        if q_init is not None:
+            q_init = _as_q(q_init, r.nq, "q_init")
+            check_start(task.T_world_furniture, q_init[:2], field="q_init")
         art = model.articulation
-        s_target = float(art.q_range[1] if target is None else target)
-        if not math.isfinite(s_target) or s_target <= 0.0:
-            raise InputError(f"target opening must be positive, got {s_target}", field="target")
+        s_target = check_target_opening(model, target, field="target")
         obstacles = self._obstacles(task)
         plan = Plan(
             success=False,
@@ -1849,6 +1937,21 @@ class Planner:
 _COLLISION_MODELS: weakref.WeakKeyDictionary[MobileManipulator, RobotCollisionModel] = (
     weakref.WeakKeyDictionary()
 )
+
+
+def _as_q(q: Any, nq: int, field: str) -> FloatArray:
+    """A finite configuration of shape ``(nq,)``; InputError naming ``field`` otherwise."""
+    try:
+        arr = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{field} must be a finite q of shape ({nq},)", field=field) from None
+    if arr.shape != (nq,) or not np.all(np.isfinite(arr)):
+        raise InputError(
+            f"{'start state' if field == 'q0' else field} must be a finite q of shape ({nq},), "
+            f"got {arr.shape}",
+            field=field,
+        )
+    return arr
 
 
 def _carried_bases(q: FloatArray, targets: FloatArray) -> FloatArray:
