@@ -1,11 +1,36 @@
-"""``imfurn store``: register, list and look up IM-models in a model store (SQLite)."""
+"""``imfurn store``: register, list and look up IM-models in a model store (SQLite).
+
+``put`` creates the store if needed; ``list``, ``history`` and ``get`` only read it (it must
+exist; a read-only store can be read).  A store with damaged rows still lists the others, names
+each damaged row on stderr and exits 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import unicodedata
+from collections.abc import Sequence
+from pathlib import Path
 
-from imfurn._files import atomic_write_text
-from imfurn.cli._common import EXIT_OK, read_model
+from imfurn._files import atomic_write_text, check_output_path
+from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_OK, read_model
+from imfurn.errors import OutputError
+
+
+def _version(text: str) -> int:
+    """A ``--version``: a whole number from 1 to the store's largest; an argparse error
+    otherwise."""
+    from imfurn.store import MAX_VERSION
+
+    digits = text.strip().removeprefix("+")
+    if not (digits.isascii() and digits.isdigit()) or not 1 <= int(digits[:20]) <= MAX_VERSION:
+        shown = text if len(text) <= 30 else text[:27] + "..."
+        raise argparse.ArgumentTypeError(
+            f"a version is a whole number from 1 to {MAX_VERSION}, got {shown!r}"
+        )
+    return int(digits)
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -15,24 +40,24 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     q = ops.add_parser("put", help="store a model as the next version of a furniture")
     q.add_argument("db", help="store file or sqlite:/// URL (created if absent)")
-    q.add_argument("furniture_id")
+    q.add_argument("furniture_id", help="up to 256 characters on one line, e.g. kitchen/drawer-1")
     q.add_argument("model", help="model.json (from `imfurn model`)")
-    q.add_argument("--note", default="", help="why this version (e.g. 're-taught')")
+    q.add_argument("--note", default="", help="why this version (e.g. 're-taught'), one line")
     q.set_defaults(handler=_put)
 
     q = ops.add_parser("list", help="the latest version of every furniture")
-    q.add_argument("db")
+    q.add_argument("db", help="store file or sqlite:/// URL (read only)")
     q.set_defaults(handler=_list)
 
     q = ops.add_parser("history", help="every version of one furniture")
-    q.add_argument("db")
+    q.add_argument("db", help="store file or sqlite:/// URL (read only)")
     q.add_argument("furniture_id")
     q.set_defaults(handler=_history)
 
     q = ops.add_parser("get", help="write a stored model to a file (or print it)")
-    q.add_argument("db")
+    q.add_argument("db", help="store file or sqlite:/// URL (read only)")
     q.add_argument("furniture_id")
-    q.add_argument("--version", type=int, default=None, help="default: the latest")
+    q.add_argument("--version", type=_version, default=None, help="default: the latest")
     q.add_argument("--out", default=None, help="model file (default: print the JSON)")
     q.set_defaults(handler=_get)
 
@@ -46,36 +71,60 @@ def _put(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _rows(entries) -> None:
+def _cell(text: str) -> str:
+    """``text`` for one cell of a table: control characters (of an old row) escaped."""
+    if any(unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") for ch in text):
+        return text.encode("unicode_escape").decode("ascii")
+    return text
+
+
+def _rows(entries, damaged: Sequence[str], db: str) -> int:
     rows = [("furniture", "version", "kind", "stored", "note")]
-    rows += [(e.furniture_id, str(e.version), e.kind, e.created, e.note) for e in entries]
+    rows += [(_cell(e.furniture_id), str(e.version), _cell(e.kind), _cell(e.created),
+              _cell(e.note)) for e in entries]
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4])
+    for what in damaged:
+        print(f"imfurn: {db}: {what}", file=sys.stderr)
+    return EXIT_BAD_INPUT if damaged else EXIT_OK
 
 
 def _list(args: argparse.Namespace) -> int:
     from imfurn.store import ModelStore
 
-    _rows(ModelStore(args.db).list())
-    return EXIT_OK
+    store = ModelStore(args.db, readonly=True)
+    return _rows(*store.scan(), str(store.path))
 
 
 def _history(args: argparse.Namespace) -> int:
     from imfurn.store import ModelStore
 
-    _rows(ModelStore(args.db).history(args.furniture_id))
-    return EXIT_OK
+    store = ModelStore(args.db, readonly=True)
+    return _rows(*store.scan(args.furniture_id), str(store.path))
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def _get(args: argparse.Namespace) -> int:
     from imfurn.store import ModelStore
 
-    model = ModelStore(args.db).get(args.furniture_id, args.version)
+    if args.out is not None:
+        check_output_path(args.out, "model")  # before the store is read
+    store = ModelStore(args.db, readonly=True)
+    model = store.get(args.furniture_id, args.version)
     text = model.model_dump_json(indent=1)
     if args.out is None:
         print(text)
         return EXIT_OK
-    out = atomic_write_text(args.out, text + "\n")
+    out = Path(args.out)
+    if any(_same_file(out, Path(f"{store.path}{end}")) for end in ("", "-wal", "-shm")):
+        raise OutputError(f"cannot write model {args.out!r}: it is the model store itself")
+    out = atomic_write_text(out, text + "\n", "model")
     print(f"wrote {out}")
     return EXIT_OK
