@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import stat
 import uuid
 from collections.abc import Callable, Iterator
@@ -113,6 +114,28 @@ def _json_depth_ok(text: str, limit: int) -> bool:
     return True
 
 
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
+
+
+def _lone_surrogate(doc: Any) -> str | None:
+    """The first string in ``doc`` (keys included) that is not valid Unicode text (a lone
+    surrogate from a ``\\udcff`` escape), or None."""
+    stack = [doc]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, str):
+            try:
+                v.encode("utf-8")
+            except UnicodeEncodeError:
+                return v
+        elif isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return None
+
+
 def _parse_int(text: str) -> int:
     if len(text.lstrip("-")) > MAX_JSON_INT_DIGITS:
         raise ValueError(f"an integer of {len(text)} digits (at most {MAX_JSON_INT_DIGITS})")
@@ -136,7 +159,7 @@ def loads_json(text: str | bytes, source: str, *, what: str = "JSON") -> Any:
             f"{what} nests arrays or objects deeper than {MAX_JSON_DEPTH} levels", source=source
         )
     try:
-        return json.loads(text, parse_int=_parse_int)
+        doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         raise FormatError(
             f"not valid JSON (truncated?): {exc.msg} at line {exc.lineno} column {exc.colno}",
@@ -144,6 +167,13 @@ def loads_json(text: str | bytes, source: str, *, what: str = "JSON") -> Any:
         ) from exc
     except (ValueError, RecursionError) as exc:
         raise FormatError(f"not valid {what}: {exc}", source=source) from exc
+    if _SURROGATE_ESCAPE.search(text) and (bad := _lone_surrogate(doc)) is not None:
+        raise FormatError(
+            f"{what} holds a string that is not Unicode text (a lone surrogate escape): "
+            f"{bad.encode('utf-8', 'backslashreplace').decode()[:60]!r}",
+            source=source,
+        )
+    return doc
 
 
 def read_json(path: str | Path, what: str) -> Any:
@@ -175,12 +205,16 @@ def read_model_file(cls: type[M], path: str | Path, what: str) -> M:
 def image_size(path: str | Path, *, field: str | None = None) -> tuple[int, int]:
     """``(width, height)`` of the image file ``path`` from its header, without decoding it;
     FormatError when it is not a readable image or larger than :data:`MAX_IMAGE_PIXELS`."""
+    import warnings
+
     from PIL import Image, UnidentifiedImageError  # matplotlib's dependency
 
     path = check_regular_file(path, "image", field=field)
     try:
-        with Image.open(path) as im:
-            w, h = im.size
+        with warnings.catch_warnings():  # the size is refused below, with the file named
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                w, h = im.size
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
         raise FormatError(f"not a readable image: {exc}", source=str(path), field=field) from exc
     except Image.DecompressionBombError as exc:  # pragma: no cover - PIL's own limit
@@ -208,9 +242,9 @@ def npy_header(path: str | Path, *, field: str | None = None) -> tuple[tuple[int
             else:
                 shape, fortran, dtype = fmt.read_array_header_2_0(fh)
             offset = fh.tell()
-    except (ValueError, OSError, EOFError, SyntaxError) as exc:
+    except Exception as exc:  # numpy parses the header with ast/tokenize: any of their errors
         raise FormatError(
-            f"not a .npy array file: {exc}", source=str(path), field=field
+            f"not a .npy array file: {type(exc).__name__}: {exc}", source=str(path), field=field
         ) from exc
     if dtype.hasobject:
         raise FormatError("the array holds Python objects", source=str(path), field=field)

@@ -8,7 +8,10 @@ Exit codes: 0 success, 1 a furniture motion no kind explains or a plan that fail
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import re
 import sys
 from collections.abc import Sequence
 
@@ -36,15 +39,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_NEGATIVE_LIST = re.compile(r"^-(\d|\.\d)[^,\s]*(,[^,\s]*)+$")
+
+
+def _join_negative_lists(argv: Sequence[str]) -> list[str]:
+    """``--approach -1,0,0`` as ``--approach=-1,0,0``: argparse takes a value that starts with
+    ``-`` for an option unless it is a single number, and vector flags take comma lists."""
+    out: list[str] = []
+    for tok in argv:
+        prev = out[-1] if out else ""
+        if (
+            _NEGATIVE_LIST.match(tok)
+            and prev.startswith("--")
+            and "=" not in prev
+        ):
+            out[-1] = f"{prev}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null after its reader went away (``imfurn ... | head``), so the
+    interpreter's final flush does not raise again."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``imfurn`` command; returns the exit code."""
     parser = build_parser()
+    argv = _join_negative_lists(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2 with a message already printed
         return int(exc.code or 0)
     try:
-        return int(args.handler(args))
+        code = int(args.handler(args))
+        sys.stdout.flush()
+        return code
     except ImfurnError as exc:
         print(f"imfurn: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader took what it wanted (``| head``): not a failure
+        _silence_stdout()
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print("imfurn: interrupted", file=sys.stderr)
+        return 130
