@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 
 from imfurn.camera import project  # noqa: E402
 from imfurn.errors import ImfurnError  # noqa: E402
-from imfurn.modeling import build_model  # noqa: E402
+from imfurn.model.build import build_model  # noqa: E402
 from imfurn.perception import front_board, quad_iou  # noqa: E402
 from imfurn.sim import simulate_session  # noqa: E402
 

@@ -3,9 +3,9 @@
 For every kind the planner handles here the hand's pose in the world only ever turns about the
 vertical while the furniture opens (drawers and sliding doors translate, doors turn about a
 vertical hinge), and its height stays that of the handle.  The arm posture ``theta`` decides
-``C`` (:mod:`imfurn.manipulability`); the base's planar pose decides nothing else.  So every
-posture of every plan -- whatever the planner, the base path or the collisions -- lies in the
-set of postures whose hand is at the handle's height with the grasp's tilt, and
+``C`` (:mod:`imfurn.planning.manipulability`); the base's planar pose decides nothing else.
+So every posture of every plan -- whatever the planner, the base path or the collisions -- lies
+in the set of postures whose hand is at the handle's height with the grasp's tilt, and
 
     mean C over any plan  >=  min C over that set.
 
@@ -37,8 +37,8 @@ from scipy.optimize import minimize  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_plan import KINDS, load_robot  # noqa: E402
 
-from imfurn.manipulability import Manipulability  # noqa: E402
 from imfurn.planning import Planner, PlannerConfig  # noqa: E402
+from imfurn.planning.manipulability import Manipulability  # noqa: E402
 from imfurn.robot import MobileManipulator  # noqa: E402
 from imfurn.sim.execute import random_scene  # noqa: E402
 

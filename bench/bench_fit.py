@@ -2,7 +2,7 @@
 
 Tracks sampled every 300 ms, 5 mm Gaussian position noise per axis, 10 % gross outliers
 (5–20 cm), with the approach, insertion, release and return around the handling phase — see
-imfurn.synthetic.  Seeded: the same command prints the same table.
+imfurn.sim.synthetic.  Seeded: the same command prints the same table.
 
     python bench/bench_fit.py [--n 100] [--seed 0]
 
@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 import imfurn  # noqa: E402
 from imfurn.errors import NoKindFits  # noqa: E402
 from imfurn.geometry import axis_angle_to  # noqa: E402
-from imfurn.synthetic import synthetic_track  # noqa: E402
+from imfurn.sim.synthetic import synthetic_track  # noqa: E402
 
 KINDS = ("drawer", "sliding_door", "rotating_door")
 MODES = ("orientations", "approach", "gripper", "positions")

@@ -21,8 +21,8 @@ import time
 import numpy as np
 from scipy.stats import spearmanr
 
-from imfurn.manipulability import ErrorModel, Manipulability
 from imfurn.planning import Planner
+from imfurn.planning.manipulability import ErrorModel, Manipulability
 from imfurn.sim.execute import random_scene
 
 KINDS = ("drawer", "sliding_door", "rotating_door")

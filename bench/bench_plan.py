@@ -184,7 +184,7 @@ def run_scenes(
 
 
 def run_sessions(robot: MobileManipulator, m: int, col: RobotCollisionModel) -> dict:
-    from imfurn.modeling import build_model
+    from imfurn.model.build import build_model
     from imfurn.sim import simulate_session
 
     out: dict[str, Stats] = {}

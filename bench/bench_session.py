@@ -34,7 +34,7 @@ import numpy as np
 
 from imfurn.errors import NoKindFits
 from imfurn.geometry import axis_angle_to, invert
-from imfurn.modeling import build_model
+from imfurn.model.build import build_model
 from imfurn.robot import MobileManipulator, RobotSpec
 from imfurn.sim import simulate_session
 from imfurn.sim.session import SimTruth

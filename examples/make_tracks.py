@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from imfurn.io.tracks import write_track
-from imfurn.synthetic import synthetic_track
+from imfurn.sim.synthetic import synthetic_track
 
 HERE = Path(__file__).parent / "tracks"
 

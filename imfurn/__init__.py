@@ -11,12 +11,14 @@ Public API::
 
 from __future__ import annotations
 
-from imfurn import errors
+from imfurn import _compat, errors
+from imfurn.model.analysis import analyse_track, fit_track
 from imfurn.models import Articulation, IMModel, KindInfo
-from imfurn.plugins import default_registry, get_plugin_manager
-from imfurn.teaching import analyse_track, fit_track
+from imfurn.plugin.registry import default_registry, get_plugin_manager
 
 __version__ = "0.1.0"
+
+_compat.install()  # the import paths of before the pipeline layout
 
 
 def kinds() -> dict[str, KindInfo]:

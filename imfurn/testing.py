@@ -21,12 +21,12 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
-from imfurn.fitting import KindFit, Track
 from imfurn.geometry import angle_between, axis_angle_to
+from imfurn.model.analysis import analyse_track
 from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.plugins import KindRegistry, get_plugin_manager
-from imfurn.synthetic import synthetic_track
-from imfurn.teaching import analyse_track
+from imfurn.plugin.registry import KindRegistry, get_plugin_manager
+from imfurn.plugin.scoring import KindFit, Track
+from imfurn.sim.synthetic import synthetic_track
 
 #: Tolerances of the round trip on clean synthetic tracks (1 mm noise, no outliers).
 DIRECTION_TOL_DEG = 2.0

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from imfurn.collision import RobotCollisionModel
-from imfurn.plugins import reset_default_registry
+from imfurn.planning.collision import RobotCollisionModel
+from imfurn.plugin.registry import reset_default_registry
 from imfurn.robot import MobileManipulator, bundled_robot_spec
 
 REPO = Path(__file__).resolve().parents[1]

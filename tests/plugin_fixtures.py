@@ -37,7 +37,7 @@ def install_fake(
 
 GOOD = """
     import numpy as np
-    from imfurn.hookspecs import hookimpl
+    from imfurn.plugin.hookspecs import hookimpl
     from imfurn.models import KindInfo
 
     @hookimpl
@@ -73,7 +73,7 @@ IMPORT_ERROR = """
 """
 
 BAD_KINDS = """
-    from imfurn.hookspecs import hookimpl
+    from imfurn.plugin.hookspecs import hookimpl
 
     @hookimpl
     def imfurn_kinds():
@@ -81,7 +81,7 @@ BAD_KINDS = """
 """
 
 RAISING_KINDS = """
-    from imfurn.hookspecs import hookimpl
+    from imfurn.plugin.hookspecs import hookimpl
 
     @hookimpl
     def imfurn_kinds():
@@ -99,9 +99,9 @@ MISBEHAVING = """
 
     import numpy as np
     from imfurn.geometry import prismatic_motion
-    from imfurn.hookspecs import hookimpl
+    from imfurn.plugin.hookspecs import hookimpl
     from imfurn.models import Articulation, KindInfo
-    from imfurn.primitives import horizontal_line
+    from imfurn.plugin.primitives import horizontal_line
 
     MODE = "{mode}"
     HOOK, HOW = MODE.split(":")

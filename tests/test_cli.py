@@ -9,7 +9,7 @@ import pytest
 
 from imfurn.cli import main
 from imfurn.io.tracks import parse_track, read_track, write_track
-from imfurn.synthetic import synthetic_track
+from imfurn.sim.synthetic import synthetic_track
 
 from .conftest import REPO
 

@@ -7,9 +7,9 @@ import os
 import subprocess
 import sys
 
-from imfurn.demo import run_demo
 from imfurn.models import IMModel
 from imfurn.planning import Plan
+from imfurn.report.demo import run_demo
 
 from .plugin_fixtures import install_fake
 
@@ -68,7 +68,7 @@ def test_demo_of_an_unknown_kind(tmp_path, capsys) -> None:
 def test_the_report_escapes_what_comes_from_plugins_and_files(tmp_path) -> None:
     import re
 
-    from imfurn.demo import DemoResult, _html, summary_table
+    from imfurn.report.demo import DemoResult, _html, summary_table
 
     hostile = "<script>alert('x')</script> | a | b\n| c | d | e | f | g | h |"
     r = DemoResult(kind="drawer", stage="<b>plan</b>", reason=hostile)
@@ -89,7 +89,7 @@ def test_the_teaching_figure_is_written_atomically(tmp_path) -> None:
     import pytest
 
     from imfurn.errors import OutputError
-    from imfurn.session_figure import teaching_figure
+    from imfurn.report.teaching import teaching_figure
     from imfurn.sim import simulate_session
 
     session, truth = simulate_session("drawer", seed=1)

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 import imfurn
-from imfurn import hookspecs
 from imfurn.cli import build_parser
+from imfurn.plugin import hookspecs
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imfurn.maps import Map2D
 from imfurn.planning import Plan, Planner
+from imfurn.planning.maps import Map2D
 from imfurn.robot import MobileManipulator
 from imfurn.sim.execute import (
     PlanningScene,
@@ -116,7 +116,7 @@ def test_random_scene_is_seeded(robot) -> None:
 def test_full_pipeline_session_to_execution(robot, col, kind) -> None:
     """simulate_session -> build_model -> plan -> execute: the planner follows the model's
     grasp path within 2 mm; the execution check then measures the model's own error too."""
-    from imfurn.modeling import build_model
+    from imfurn.model.build import build_model
     from imfurn.sim import simulate_session
     from imfurn.sim.execute import scene_from_session
 

@@ -1,4 +1,4 @@
-"""URDF export (imfurn.export): pinocchio loads it and its joint moves the board as the kind's
+"""URDF export (imfurn.model.urdf): pinocchio loads it and its joint moves the board as the kind's
 plugin says."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import pytest
 
 from imfurn.cli import main
 from imfurn.errors import ImfurnError
-from imfurn.export import ExportError, joint_from_motion, to_urdf
 from imfurn.geometry import make_pose
-from imfurn.modeling import build_model
-from imfurn.plugins import default_registry
+from imfurn.model.build import build_model
+from imfurn.model.urdf import ExportError, joint_from_motion, to_urdf
+from imfurn.plugin.registry import default_registry
 from imfurn.sim import simulate_session
 
 KINDS = ("drawer", "sliding_door", "rotating_door")

@@ -9,7 +9,7 @@ import imfurn
 from imfurn.cli import main
 from imfurn.errors import InputError, NoKindFits
 from imfurn.geometry import axis_angle_to
-from imfurn.synthetic import synthetic_track
+from imfurn.sim.synthetic import synthetic_track
 
 from .conftest import shared_data
 
@@ -230,7 +230,7 @@ def test_hinge_from_noisy_turning_beats_the_hinge_from_positions_alone():
 
 
 def test_insertion_direction_ignores_the_curved_approach_and_outliers():
-    from imfurn.segmentation import insertion_direction
+    from imfurn.model.segmentation import insertion_direction
 
     rng = np.random.default_rng(0)
     grasp = np.array([0.8, 0.1, 0.7])
@@ -252,7 +252,7 @@ def test_insertion_direction_ignores_the_curved_approach_and_outliers():
 
 
 def test_an_outlier_along_the_motion_does_not_split_the_handling_phase():
-    from imfurn.segmentation import _monotone_pieces
+    from imfurn.model.segmentation import _monotone_pieces
 
     q = np.r_[np.linspace(0.0, 0.3, 30)]
     q[12] = 0.2  # displaced along the line: an inlier of the line fit, far ahead
@@ -261,7 +261,7 @@ def test_an_outlier_along_the_motion_does_not_split_the_handling_phase():
 
 
 def test_returns_to_start_is_not_fooled_by_an_outlier_at_the_end():
-    from imfurn.segmentation import returns_to_start
+    from imfurn.model.segmentation import returns_to_start
 
     t = np.linspace(0.0, 2 * np.pi, 40)
     loop = np.column_stack([0.3 * np.sin(t), 0.2 * (1 - np.cos(t)), np.zeros_like(t)])
@@ -292,8 +292,8 @@ def _short_pull(direction_deg: float, n: int = 12, noise: float = 0.004, seed: i
 def test_a_drawer_line_is_drawn_toward_the_boards_normal_by_its_uncertainty():
     """MAP heading: a short, noisy pull leans toward the approach; never past it, and not at
     all when the approach is unknown or disagrees beyond the prior."""
-    from imfurn.fitting import Track
-    from imfurn.primitives import horizontal_line, square_to_board
+    from imfurn.plugin.primitives import horizontal_line, square_to_board
+    from imfurn.plugin.scoring import Track
 
     up = np.array([0.0, 0.0, 1.0])
     normal = np.array([-1.0, 0.0, 0.0])  # the approach: into the board
@@ -329,8 +329,8 @@ def test_a_drawer_line_is_drawn_toward_the_boards_normal_by_its_uncertainty():
 
 
 def test_fits_of_the_same_points_are_shared_only_within_one_analysis():
-    from imfurn.fitting import Track
-    from imfurn.primitives import horizontal_line, shared_fits
+    from imfurn.plugin.primitives import horizontal_line, shared_fits
+    from imfurn.plugin.scoring import Track
 
     P, _ = _short_pull(180.0, n=30)
     up = np.array([0.0, 0.0, 1.0])
@@ -363,7 +363,7 @@ def test_the_approach_comes_from_the_grip_over_the_whole_handling_phase():
     """With noisy hand orientations, the approach (the furniture frame's normal) is the hand's
     z axis averaged over the grip on the whole handling phase, not over its first samples."""
     from imfurn.geometry import matrix_to_quat, quat_to_matrix
-    from imfurn.synthetic import _hand_rotation
+    from imfurn.sim.synthetic import _hand_rotation
 
     into = np.array([1.0, 0.0, 0.0])
     err_grip, err_first = [], []
@@ -419,7 +419,7 @@ def test_absurd_input_is_refused_naming_the_field_and_sample(positions, kwargs, 
 
 
 def test_a_huge_direction_is_normalised_without_overflow():
-    from imfurn.teaching import _direction
+    from imfurn.model.analysis import _direction
 
     v = _direction((1e308, 1e308, 0.0), "my.csv", "up")
     np.testing.assert_allclose(v, [np.sqrt(0.5), np.sqrt(0.5), 0.0])

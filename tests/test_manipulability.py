@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import spearmanr
 
 from imfurn.errors import InputError
-from imfurn.manipulability import ErrorModel, Manipulability, error_poses, error_twists
+from imfurn.planning.manipulability import ErrorModel, Manipulability, error_poses, error_twists
 from imfurn.robot import MobileManipulator, bundled_robot_spec
 
 

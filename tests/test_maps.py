@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from imfurn.errors import FormatError, InputError
-from imfurn.maps import Map2D, OccupancyGrid
+from imfurn.planning.maps import Map2D, OccupancyGrid
 
 SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
 

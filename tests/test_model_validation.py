@@ -278,8 +278,8 @@ def test_show_refuses_an_unwritable_out_and_leaves_nothing_behind(models, tmp_pa
 
 
 def test_show_checks_the_appearance_patch_before_decoding_it(models, tmp_path, capsys):
-    from imfurn.cli.board import render_board_figure
     from imfurn.errors import InputError
+    from imfurn.report.board import render_board_figure
 
     model = IMModel.model_validate(models["drawer"])
     huge = base64.b64encode(_png(20000, 20000)).decode()
@@ -296,8 +296,8 @@ def test_show_checks_the_appearance_patch_before_decoding_it(models, tmp_path, c
 
 
 def test_show_draws_over_grey_or_bgra_images_and_refuses_mismatched_ones(models) -> None:
-    from imfurn.cli.board import render_board_figure
     from imfurn.errors import InputError
+    from imfurn.report.board import render_board_figure
 
     model = IMModel.model_validate(models["drawer"])
     rng = np.random.default_rng(0)

@@ -1,4 +1,4 @@
-"""From a teaching session to an IM-model (imfurn.modeling) and the session commands."""
+"""From a teaching session to an IM-model (imfurn.model.build) and the session commands."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from imfurn.cli import main
 from imfurn.geometry import axis_angle_to
 from imfurn.io.session import TeachSession
-from imfurn.modeling import build_model, hand_trajectory
+from imfurn.model.build import build_model, hand_trajectory
 from imfurn.models import IMModel
 from imfurn.robot import example_robot_data_dir
 from imfurn.sim import simulate_session

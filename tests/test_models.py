@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from imfurn.models import Articulation, Phases, TeachLog, TeachSample, json_schemas
+from imfurn.models import Articulation, Phases, TeachLog, TeachSample
+from imfurn.schemas import json_schemas
 
 from .conftest import REPO
 from .helpers import schema_semantics
@@ -75,8 +76,8 @@ def test_phases_labels():
 def test_published_schemas_are_up_to_date():
     for stem, schema in json_schemas().items():
         path = REPO / "docs" / "schema" / f"{stem}.schema.json"
-        assert path.exists(), f"run: python -m imfurn.models docs/schema ({path.name} missing)"
+        assert path.exists(), f"run: python -m imfurn.schemas docs/schema ({path.name} missing)"
         published, current = json.loads(path.read_text()), json.loads(json.dumps(schema))
         assert schema_semantics(published) == schema_semantics(current), (
-            f"{path.name} is stale: run python -m imfurn.models docs/schema"
+            f"{path.name} is stale: run python -m imfurn.schemas docs/schema"
         )

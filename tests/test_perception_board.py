@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from imfurn.errors import InputError
-from imfurn.modeling import build_model
+from imfurn.model.build import build_model
 from imfurn.models import FrontBoardModel, IMModel
 from imfurn.perception import front_board
 from imfurn.sim import simulate_session

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from imfurn.errors import InputError
-from imfurn.modeling import build_model
+from imfurn.model.build import build_model
 from imfurn.perception import edge_field, grasp_support, select_board
 from imfurn.perception.select import KEEP_MATCH
 from imfurn.sim import simulate_session

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from imfurn.cli import main
-from imfurn.maps import Map2D
 from imfurn.planning import Plan
+from imfurn.planning.maps import Map2D
 from imfurn.robot import MobileManipulator, bundled_robot_spec
 from imfurn.sim.execute import random_scene
 

@@ -16,8 +16,8 @@ import imfurn
 from imfurn.errors import NoKindFits, PluginError
 from imfurn.io.tracks import write_track
 from imfurn.models import BoardGeometry
-from imfurn.plugins import get_plugin_manager
-from imfurn.synthetic import synthetic_track
+from imfurn.plugin.registry import get_plugin_manager
+from imfurn.sim.synthetic import synthetic_track
 
 from .plugin_fixtures import install_fake, misbehaving
 

@@ -11,8 +11,8 @@ import pytest
 
 import imfurn
 from imfurn.errors import NoKindFits, PluginError, UnknownKind
-from imfurn.plugins import get_plugin_manager
-from imfurn.synthetic import synthetic_track
+from imfurn.plugin.registry import get_plugin_manager
+from imfurn.sim.synthetic import synthetic_track
 
 from .plugin_fixtures import (
     BAD_KINDS,
@@ -38,7 +38,7 @@ def test_built_in_kinds_come_from_entry_points():
 
 def test_core_never_imports_a_kind():
     code = (
-        "import sys, imfurn, imfurn.teaching, imfurn.fitting, imfurn.plugins;"
+        "import sys, imfurn, imfurn.model.analysis, imfurn.plugin.scoring, imfurn.plugin.registry;"
         "print([m for m in sys.modules if m.startswith('imfurn_')])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

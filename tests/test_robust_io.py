@@ -398,9 +398,9 @@ def test_cli_simulate_checks_its_target_first(tmp_path, capsys, monkeypatch) -> 
 
 
 def test_cli_model_checks_its_output_first(copy, tmp_path, capsys, monkeypatch) -> None:
-    import imfurn.modeling
+    import imfurn.model.build
 
-    monkeypatch.setattr(imfurn.modeling, "build_model",
+    monkeypatch.setattr(imfurn.model.build, "build_model",
                         lambda *a, **k: pytest.fail("modelled before checking --out"))
     (tmp_path / "file").write_text("x")
     assert main(["model", str(copy), "--out", str(tmp_path / "file" / "m.json")]) == 2

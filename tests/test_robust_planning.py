@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import imfurn.maps as maps
+import imfurn.planning.maps as maps
 from imfurn.cli import main
 from imfurn.errors import FormatError, InputError, OutputError
-from imfurn.maps import Map2D, OccupancyGrid
-from imfurn.planning import Plan, Planner, PlannerConfig, plan_figure
+from imfurn.planning import Plan, Planner, PlannerConfig
+from imfurn.planning.maps import Map2D, OccupancyGrid
+from imfurn.report.plan import plan_figure
 from imfurn.robot import MobileManipulator, bundled_robot_spec
 from imfurn.sim.execute import PlanningScene, random_scene
 
@@ -134,7 +135,7 @@ def test_large_map_queries_stay_small() -> None:
         _GEOMETRY
         + """
 import time, tracemalloc
-from imfurn.maps import Map2D
+from imfurn.planning.maps import Map2D
 rng = np.random.default_rng(0)
 for polys in ([wavy_wall()], boxes()):
     m = Map2D(polys)
@@ -160,7 +161,7 @@ def test_small_map_many_points_is_chunked() -> None:
         """
 import tracemalloc
 import numpy as np
-import imfurn.maps as maps
+import imfurn.planning.maps as maps
 rng = np.random.default_rng(1)
 polys = []
 for _ in range(5):

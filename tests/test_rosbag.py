@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from imfurn.errors import FormatError, InputError  # noqa: E402
 from imfurn.io.rosbag import BagTopics, session_from_bag  # noqa: E402
 from imfurn.io.session import TeachSession  # noqa: E402
-from imfurn.modeling import build_model  # noqa: E402
+from imfurn.model.build import build_model  # noqa: E402
 from imfurn.sim import simulate_session  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_HUMBLE)

@@ -16,7 +16,7 @@ import pytest
 
 from imfurn.cli import main
 from imfurn.errors import InputError, OutputError, StoreError
-from imfurn.modeling import build_model
+from imfurn.model.build import build_model
 from imfurn.models import IMModel
 from imfurn.sim import simulate_session
 from imfurn.store import MAX_ID_LENGTH, MAX_VERSION, ModelStore, store_path

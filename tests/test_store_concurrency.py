@@ -18,7 +18,7 @@ from multiprocessing.connection import Connection
 import pytest
 
 from imfurn.errors import StoreError
-from imfurn.modeling import build_model
+from imfurn.model.build import build_model
 from imfurn.models import IMModel
 from imfurn.sim import simulate_session
 from imfurn.store import ModelStore

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from imfurn.errors import ImfurnError, InputError
-from imfurn.plugins import default_registry
+from imfurn.plugin.registry import default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, example_robot_data_dir
 from imfurn.sim import Furniture, FurnitureSpec
 from imfurn.sim.session import random_furniture

@@ -42,7 +42,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _plugins(args: argparse.Namespace) -> int:
-    from imfurn.plugins import default_registry
+    from imfurn.plugin.registry import default_registry
 
     reg = default_registry()
     statuses = reg.statuses()
@@ -68,7 +68,7 @@ def _plugins(args: argparse.Namespace) -> int:
 
 def _fit_track(args: argparse.Namespace) -> int:
     from imfurn.io.tracks import read_track
-    from imfurn.teaching import analyse_track
+    from imfurn.model.analysis import analyse_track
 
     tf = read_track(args.file)
     try:

@@ -29,7 +29,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from imfurn.demo import run_demo, summary_table
+    from imfurn.report.demo import run_demo, summary_table
 
     t0 = time.perf_counter()
 

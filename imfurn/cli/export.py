@@ -23,7 +23,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from imfurn.export import joint_from_motion, to_urdf
+    from imfurn.model.urdf import joint_from_motion, to_urdf
 
     check_output_path(args.out, "URDF")  # before any work
     model = read_model(args.model)

@@ -89,10 +89,10 @@ def _plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     from imfurn._files import check_output_path
-    from imfurn.maps import Map2D
-    from imfurn.planning import Planner, PlannerConfig, furniture_pose, plan_figure
-    from imfurn.planning.figure import check_figure_path
+    from imfurn.planning import Planner, PlannerConfig, furniture_pose
+    from imfurn.planning.maps import Map2D
     from imfurn.planning.planner import MAX_WORLD_COORD, check_start, check_target_opening
+    from imfurn.report.plan import check_figure_path, plan_figure
     from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
     # every output is checked before the work: a plan is not computed to be thrown away

@@ -82,8 +82,8 @@ def _import_bag(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from imfurn.io.session import check_bundle_target
-    from imfurn.plugins import default_registry
-    from imfurn.session_figure import teaching_figure
+    from imfurn.plugin.registry import default_registry
+    from imfurn.report.teaching import teaching_figure
     from imfurn.sim import simulate_session
 
     reg = default_registry()
@@ -108,7 +108,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _model(args: argparse.Namespace) -> int:
     from imfurn.io.session import TeachSession
-    from imfurn.modeling import build_model
+    from imfurn.model.build import build_model
 
     bundle = Path(args.bundle)
     out = Path(args.out) if args.out else bundle / "model.json"

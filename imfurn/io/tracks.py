@@ -24,7 +24,7 @@ POSITION = ("x", "y", "z")
 POSE = ("x", "y", "z", "qx", "qy", "qz", "qw")
 #: Largest track file read (checked before reading).
 MAX_TRACK_BYTES = 16 * 1024 * 1024
-#: Most samples (data rows) in a track file: :data:`imfurn.teaching.MAX_SAMPLES`.
+#: Most samples (data rows) in a track file: :data:`imfurn.model.analysis.MAX_SAMPLES`.
 MAX_TRACK_ROWS = 100_000
 #: Longest line of a track file (characters); a 7-column row needs about 100.
 MAX_LINE_CHARS = 4096

@@ -1,7 +1,7 @@
 """The front-board model of a teaching session (paper section III-C/D, Fig. 4 and Fig. 10).
 
 :func:`front_board` runs the whole chain on a :class:`~imfurn.io.session.TeachSession` and the
-articulation already fitted to it (:func:`imfurn.modeling.build_model`):
+articulation already fitted to it (:func:`imfurn.model.build.build_model`):
 
 1. scan -> triangle patches (:func:`.patches.scan_mesh`, the scan decimated along its beams to
    about its line spacing and culled to what the before camera sees);
@@ -36,7 +36,7 @@ from imfurn.perception.select import (
     select_board,
     side_contrast,
 )
-from imfurn.plugins import KindRegistry
+from imfurn.plugin.registry import KindRegistry
 
 if TYPE_CHECKING:  # pragma: no cover
     from imfurn.io.session import TeachSession

@@ -42,7 +42,7 @@ from imfurn.perception.segments import (
     near_bin_lut,
     work_image,
 )
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 
 __all__ = [
     "CONTRAST_OFFSET",

@@ -5,10 +5,9 @@ Public API::
     Planner(robot, world_map, config).plan(model, furniture_pose, q0) -> Plan
     PlannerConfig           # parameters, baselines included
     Plan                    # JSON-serialisable result (save / load)
-    plan_figure(plan, model, path)   # top view + clearance and C along the plan (PNG)
-"""
 
-from imfurn.planning.figure import check_figure_path, plan_figure
+The plan's figure is :func:`imfurn.report.plan` (the report sits above planning).
+"""
 from imfurn.planning.plan import Plan
 from imfurn.planning.planner import (
     MAX_OPENING,
@@ -29,10 +28,9 @@ __all__ = [
     "Planner",
     "PlannerConfig",
     "TaskGeometry",
-    "check_figure_path",
     "check_start",
     "check_target_opening",
     "convex_signed_distance",
     "furniture_pose",
-    "plan_figure",
 ]
+

@@ -14,7 +14,7 @@ and steps the robot's inputs by equation (1) of the paper with the primary task 
 axes; for a differential drive ``u = (v, omega, theta_dot)``), ``J^+`` its damped
 least-squares inverse (damping grows only near singularities), ``dx`` the hand pose error
 (position and rotation vector, world axes), ``m`` the platform term of the error-recovery
-manipulability (eq. 3, 4 -- :mod:`imfurn.manipulability`), ``r`` the repulsion of the
+manipulability (eq. 3, 4 -- :mod:`imfurn.planning.manipulability`), ``r`` the repulsion of the
 platform from obstacles in the map and from the front board at its current opening (eq. 5,
 Fig. 8), ``g`` a pull of the platform towards its *carried* pose -- the initial handling
 pose kept fixed relative to the hand as the hand follows the board, which holds the arm's
@@ -65,13 +65,13 @@ import numpy.typing as npt
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
-from imfurn.collision import Box, RobotCollisionModel
 from imfurn.errors import ImfurnError, InputError, PlanningError
-from imfurn.manipulability import CMode, ErrorModel, Manipulability
-from imfurn.maps import Map2D
 from imfurn.models import IMModel
+from imfurn.planning.collision import Box, RobotCollisionModel
+from imfurn.planning.manipulability import CMode, ErrorModel, Manipulability
+from imfurn.planning.maps import Map2D
 from imfurn.planning.plan import Plan, Stage
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator
 
 __all__ = [

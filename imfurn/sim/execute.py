@@ -37,10 +37,8 @@ import trimesh
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import ConvexHull
 
-from imfurn.collision import Obstacle, RobotCollisionModel
 from imfurn.errors import InputError
 from imfurn.geometry import invert, make_pose
-from imfurn.maps import Map2D
 from imfurn.models import (
     BoardGeometry,
     FrontBoardModel,
@@ -48,9 +46,11 @@ from imfurn.models import (
     HandTrajectory,
     IMModel,
 )
+from imfurn.planning.collision import Obstacle, RobotCollisionModel
+from imfurn.planning.maps import Map2D
 from imfurn.planning.plan import Plan
 from imfurn.planning.planner import convex_signed_distance
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator
 from imfurn.sim.furniture import Furniture, FurnitureSpec
 
@@ -536,14 +536,14 @@ def random_scene(
 ) -> PlanningScene:
     """A random scene of ``kind`` for ``robot`` (seeded by ``rng``).
 
-    Board size and handle from :func:`imfurn.synthetic.random_board`; the handle at a height
+    Board size and handle from :func:`imfurn.sim.synthetic.random_board`; the handle at a height
     the robot's arm can reach (``handle_heights``, default from the robot's shoulder height);
     the carcass around the board, its back against a wall; one obstacle near the furniture
     (a side wall 0.9-1.5 m beside the carcass or a box 1.2-1.8 m in front of it, off to a
     side); the taught opening 60-100 % of the mechanism's range for prismatic kinds and 90-110
     degrees for revolute ones; the robot 1.3-2.5 m in front, anywhere it fits, facing anywhere.
     """
-    from imfurn.synthetic import random_board
+    from imfurn.sim.synthetic import random_board
 
     reg = registry or default_registry()
     info = reg.kinds()[kind]

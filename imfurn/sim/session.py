@@ -32,7 +32,7 @@ import numpy as np
 from imfurn.errors import InputError
 from imfurn.io.session import TeachSession, robot_reference
 from imfurn.models import Articulation, BoardGeometry
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 from imfurn.sim.furniture import Furniture, FurnitureSpec
 from imfurn.sim.sensors import (

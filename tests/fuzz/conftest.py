@@ -95,8 +95,8 @@ class Seeds:
 
 @pytest.fixture(scope="session")
 def seeds(tmp_path_factory: pytest.TempPathFactory) -> Seeds:
-    from imfurn.maps import Map2D
-    from imfurn.modeling import build_model
+    from imfurn.model.build import build_model
+    from imfurn.planning.maps import Map2D
     from imfurn.robot import _PACKAGE_DIR, BUNDLED_SPEC
     from imfurn.sim import simulate_session
 
@@ -118,7 +118,7 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> Seeds:
     track = root / "track.csv"
     import numpy as np
 
-    from imfurn.synthetic import synthetic_track
+    from imfurn.sim.synthetic import synthetic_track
 
     P = synthetic_track("drawer", np.random.default_rng(0)).positions
     track.write_text("x,y,z\n" + "\n".join(f"{x:.6f},{y:.6f},{z:.6f}" for x, y, z in P) + "\n")

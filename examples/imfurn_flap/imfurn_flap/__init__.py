@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from imfurn.fitting import KindFit, Track
 from imfurn.geometry import fit_circle, fit_line, revolute_motion, unit
-from imfurn.hookspecs import hookimpl
 from imfurn.models import Articulation, BoardGeometry, KindInfo
+from imfurn.plugin.hookspecs import hookimpl
+from imfurn.plugin.scoring import KindFit, Track
 
 KIND = "flap"
 PRIORS = {"min_radius": 0.1, "max_radius": 1.0, "min_swept_deg": 10.0}

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from imfurn.fitting import KindFit, Track
 from imfurn.geometry import prismatic_motion
-from imfurn.hookspecs import hookimpl
 from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.primitives import half_normal_log_prior, horizontal_line, square_to_board
+from imfurn.plugin.hookspecs import hookimpl
+from imfurn.plugin.primitives import half_normal_log_prior, horizontal_line, square_to_board
+from imfurn.plugin.scoring import KindFit, Track
 
 KIND = "drawer"
 PRIORS = {

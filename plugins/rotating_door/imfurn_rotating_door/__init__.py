@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from imfurn.fitting import KindFit, Track
 from imfurn.geometry import revolute_motion
-from imfurn.hookspecs import hookimpl
 from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.primitives import uniform_angle_log_prior, vertical_hinge
+from imfurn.plugin.hookspecs import hookimpl
+from imfurn.plugin.primitives import uniform_angle_log_prior, vertical_hinge
+from imfurn.plugin.scoring import KindFit, Track
 
 KIND = "rotating_door"
 PRIORS = {

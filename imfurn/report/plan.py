@@ -9,10 +9,10 @@ import numpy as np
 
 from imfurn._files import atomic_write_with, check_output_path
 from imfurn.errors import InputError, OutputError
-from imfurn.maps import Map2D
 from imfurn.models import IMModel
+from imfurn.planning.maps import Map2D
 from imfurn.planning.plan import Plan
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 
 __all__ = ["FIGURE_FORMATS", "check_figure_path", "plan_figure"]
 

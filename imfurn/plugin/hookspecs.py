@@ -11,9 +11,9 @@ The core never names a kind.  It asks every plugin what kinds it knows
 kind; a plugin therefore answers ``None`` for kinds it does not own.  The core validates every
 answer; a hook that raises (``SystemExit`` included) or answers something invalid costs only its
 own kind — it is that kind's reason for rejection, and every other kind still works (see
-:mod:`imfurn.plugins`).  Arrays handed to a plugin are read-only.  All arrays are float64
+:mod:`imfurn.plugin.registry`).  Arrays handed to a plugin are read-only.  All arrays are float64
 NumPy arrays, all quantities SI.  Plugins should build on :mod:`imfurn.geometry` (robust line and
-circle fits, motions) and :class:`imfurn.fitting.KindFit`; the core, not the plugin, computes
+circle fits, motions) and :class:`imfurn.plugin.scoring.KindFit`; the core, not the plugin, computes
 likelihoods, information criteria and the generic sanity checks, so every kind is scored alike.
 
 Run the conformance kit :class:`imfurn.testing.KindPluginSuite` in your plugin's tests.
@@ -28,8 +28,8 @@ import pluggy
 if TYPE_CHECKING:  # pragma: no cover - types only
     import numpy as np
 
-    from imfurn.fitting import KindFit, Track
     from imfurn.models import Articulation, BoardGeometry, KindInfo
+    from imfurn.plugin.scoring import KindFit, Track
 
 PROJECT = "imfurn"
 
@@ -54,22 +54,22 @@ def imfurn_kinds() -> list[KindInfo]:
 def imfurn_fit(kind: str, track: Track) -> KindFit | None:
     """Fit the kind's motion primitive to the handling phase of a hand track.
 
-    ``track`` (:class:`imfurn.fitting.Track`) holds the handling-phase hand positions ``(N, 3)``
-    in metres in the track's frame, optional orientations, the gravity-up direction ``up``, the
-    direction ``approach`` in which the hand approached the board (into the furniture, or None if
-    unknown, with ``approach_confidence`` saying how far to trust it), the robust noise scale and
-    a seeded random generator.
+    ``track`` (:class:`imfurn.plugin.scoring.Track`) holds the handling-phase hand positions
+    ``(N, 3)`` in metres in the track's frame, optional orientations, the gravity-up direction
+    ``up``, the direction ``approach`` in which the hand approached the board (into the
+    furniture, or None if unknown, with ``approach_confidence`` saying how far to trust it), the
+    robust noise scale and a seeded random generator.
 
-    Return a :class:`imfurn.fitting.KindFit`: the articulation parameters (axis, origin, radius),
-    the distance of **every** sample from the fitted curve (``residuals``), each sample's joint
-    coordinate ``q`` (0 at the first handling sample, increasing as the furniture opens), the
+    Return a :class:`imfurn.plugin.scoring.KindFit`: the articulation parameters (axis, origin,
+    radius), the distance of **every** sample from the fitted curve (``residuals``), each sample's
+    joint coordinate ``q`` (0 at the first handling sample, increasing as the furniture opens), the
     number of free parameters, a log prior, and ``reason`` — a short sentence saying why the fit is
-    physically implausible for this kind (None when plausible).  Name in ``at_bound`` the
-    parameters the fit held at a bound of your priors (the primitives of :mod:`imfurn.primitives`
-    do): when the kind is forced, such a fit is rejected.  Return None if ``kind`` is not
-    one of yours.  Must be robust to outliers (the core's fits use sample consensus).
+    physically implausible for this kind (None when plausible).  Name in ``at_bound`` the parameters
+    the fit held at a bound of your priors (the primitives of :mod:`imfurn.plugin.primitives` do):
+    when the kind is forced, such a fit is rejected.  Return None if ``kind`` is not one of yours.
+    Must be robust to outliers (the core's fits use sample consensus).
 
-    Checked by :func:`imfurn.fitting.checked_fit`: ``joint_type`` the kind's; ``residuals``
+    Checked by :func:`imfurn.plugin.scoring.checked_fit`: ``joint_type`` the kind's; ``residuals``
     (N,) finite and non-negative, ``q`` (N,) finite; ``axis`` a non-zero and ``origin`` a finite
     3-vector; ``n_params`` an integer 0–64; ``radius`` (required for a revolute fit) and ``scale``
     finite and positive; ``log_prior`` finite; ``reason`` a string or None; ``params`` string keys

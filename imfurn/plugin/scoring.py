@@ -83,7 +83,7 @@ class Track:
 
 @dataclass
 class KindFit:
-    """What a plugin's fit returns (see :func:`imfurn.hookspecs.imfurn_fit`).
+    """What a plugin's fit returns (see :func:`imfurn.plugin.hookspecs.imfurn_fit`).
 
     ``residuals`` (N,) are the distances of every sample from the fitted curve (m); ``q`` (N,)
     each sample's joint coordinate, 0 at the first sample and growing with the opening; ``scale``
@@ -109,7 +109,7 @@ class KindFit:
 
 
 def checked_fit(fit: object, n: int, joint_type: str | None = None) -> KindFit:
-    """A plugin's answer to :func:`~imfurn.hookspecs.imfurn_fit` for ``n`` samples, validated
+    """A plugin's answer to :func:`~imfurn.plugin.hookspecs.imfurn_fit` for ``n`` samples, validated
     field by field, as a new :class:`KindFit` of plain types (float64 arrays, Python numbers).
 
     ``joint_type`` is the kind's declared one (the fit must agree).  Raises TypeError or

@@ -1,7 +1,7 @@
 """Motion primitives that kind plugins build on: a horizontal line and a vertical hinge.
 
-Each helper fits its primitive robustly to a :class:`~imfurn.fitting.Track` and returns a
-:class:`~imfurn.fitting.KindFit` with the residuals and joint coordinates the core needs; the
+Each helper fits its primitive robustly to a :class:`~imfurn.plugin.scoring.Track` and returns a
+:class:`~imfurn.plugin.scoring.KindFit` with the residuals and joint coordinates the core needs; the
 plugin adds its prior knowledge (limits, ``reason``, ``log_prior``).  Frames: the track's.
 """
 
@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from imfurn.fitting import KindFit, Track
 from imfurn.geometry import (
     angle_between,
     axis_angle_to,
@@ -24,6 +23,7 @@ from imfurn.geometry import (
     rotation_about,
     unit,
 )
+from imfurn.plugin.scoring import KindFit, Track
 
 
 def _start_index(inliers: np.ndarray) -> int:

@@ -24,7 +24,7 @@ from imfurn.geometry import (
     transform_points,
 )
 from imfurn.models import Articulation, BoardGeometry, Phases
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 
 PERIOD = 0.3  # s, the paper's logging period
 

@@ -2,7 +2,7 @@
 
 Pipeline: the recorded joint angles and odometry give the hand trajectory by forward kinematics
 (``T_odom_hand = T_odom_base(x, y, φ) · T_base_hand(θ)``); the trajectory is segmented and
-fitted (:func:`imfurn.teaching.analyse_track`, with the gripper signal and the hand's
+fitted (:func:`imfurn.model.analysis.analyse_track`, with the gripper signal and the hand's
 orientation); the result is expressed in the **furniture frame** — origin at the grasp point with
 the furniture closed, z up, x the board's outward normal (opposite to the approach), y = z × x —
 so the model does not depend on where the robot stood while it was taught.
@@ -18,9 +18,9 @@ from pydantic import ValidationError
 from imfurn import __version__
 from imfurn.errors import NoKindFits
 from imfurn.geometry import invert, make_pose, matrix_to_quat, unit
+from imfurn.model.analysis import TrackAnalysis, analyse_track
 from imfurn.models import Grasp, HandTrajectory, IMModel
-from imfurn.plugins import KindRegistry, default_registry
-from imfurn.teaching import TrackAnalysis, analyse_track
+from imfurn.plugin.registry import KindRegistry, default_registry
 
 if TYPE_CHECKING:  # pragma: no cover
     from imfurn.io.session import TeachSession

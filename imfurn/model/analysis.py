@@ -14,7 +14,20 @@ from typing import TypeVar
 import numpy as np
 
 from imfurn.errors import InputError, NoKindFits, PluginError
-from imfurn.fitting import (
+from imfurn.geometry import horizontal_unit, local_noise, quat_to_matrix
+from imfurn.limits import MAX_COORDINATE, MAX_TIME
+from imfurn.model.segmentation import (
+    handle_from_constraint,
+    handle_from_gripper,
+    insertion_direction,
+    phases_from_handle,
+    returns_to_start,
+    trim_ends,
+)
+from imfurn.models import Articulation, Phases
+from imfurn.plugin.primitives import shared_fits
+from imfurn.plugin.registry import KindRegistry, default_registry
+from imfurn.plugin.scoring import (
     MIN_HANDLE_SAMPLES,
     KindFit,
     ScoredFit,
@@ -28,19 +41,6 @@ from imfurn.fitting import (
     shared_sigma,
     turn_log_likelihood,
     turn_sigma,
-)
-from imfurn.geometry import horizontal_unit, local_noise, quat_to_matrix
-from imfurn.limits import MAX_COORDINATE, MAX_TIME
-from imfurn.models import Articulation, Phases
-from imfurn.plugins import KindRegistry, default_registry
-from imfurn.primitives import shared_fits
-from imfurn.segmentation import (
-    handle_from_constraint,
-    handle_from_gripper,
-    insertion_direction,
-    phases_from_handle,
-    returns_to_start,
-    trim_ends,
 )
 
 #: Cap (m) on the noise behind the inlier threshold: a hand on a handle stays this close to the
@@ -89,7 +89,7 @@ def fit_track(
     """Fit a hand track and return the articulation of the furniture it opened.
 
     ``positions`` (N, 3) in metres, finite and within :data:`MAX_COORDINATE` of the origin,
-    :data:`~imfurn.fitting.MIN_HANDLE_SAMPLES` to :data:`MAX_SAMPLES` of them; ``times`` (N,)
+    :data:`~imfurn.plugin.scoring.MIN_HANDLE_SAMPLES` to :data:`MAX_SAMPLES` of them; ``times`` (N,)
     seconds, increasing; ``orientations`` (N, 4)
     quaternions ``x, y, z, w`` of the hand (its z axis the approach direction); ``up`` the
     gravity-up direction of the track's frame; ``approach`` the direction in which the hand
@@ -331,7 +331,7 @@ TURN_SAMPLES = 12
 
 def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarray | None:
     """The approach (unit, horizontal) as the hand's z axis in its grip on the closed board
-    (:func:`~imfurn.fitting.grip`), over the inliers of ``best``; None if too few."""
+    (:func:`~imfurn.plugin.scoring.grip`), over the inliers of ``best``; None if too few."""
     if track.orientations is None or best.q is None:
         return None
     try:
@@ -430,7 +430,7 @@ def _approach(
     """The approach direction (unit, horizontal) and where it came from.
 
     Given by the caller; else the hand's z axis at the grasp (orientations); else the
-    insertion (:func:`~imfurn.segmentation.insertion_direction`).
+    insertion (:func:`~imfurn.model.segmentation.insertion_direction`).
     """
 
     if given is not None:

@@ -1,7 +1,7 @@
 """The whole story of the paper for one or more kinds: teach, model, plan, open, store.
 
 For each kind: simulate a teaching session (:func:`imfurn.sim.simulate_session`), build the
-IM-model from what the robot recorded (:func:`imfurn.modeling.build_model`, board included),
+IM-model from what the robot recorded (:func:`imfurn.model.build.build_model`, board included),
 place the robot somewhere else than where it was taught, plan the whole-body motion
 (:class:`imfurn.planning.Planner`), play the plan in the simulated world
 (:func:`imfurn.sim.execute.execute`), and write a report: ``index.html`` with the figures, and
@@ -100,11 +100,12 @@ def _one(
     res: DemoResult, robot: MobileManipulator, seed: int, out: Path, progress: Progress,
     store: Any,
 ) -> DemoResult:
-    from imfurn.cli.board import write_png
-    from imfurn.export import to_urdf
-    from imfurn.modeling import build_model
-    from imfurn.planning import Planner, plan_figure
-    from imfurn.session_figure import teaching_figure
+    from imfurn.model.build import build_model
+    from imfurn.model.urdf import to_urdf
+    from imfurn.planning import Planner
+    from imfurn.report.board import write_png
+    from imfurn.report.plan import plan_figure
+    from imfurn.report.teaching import teaching_figure
     from imfurn.sim import simulate_session
     from imfurn.sim.execute import execute, scene_from_session
 
@@ -128,7 +129,7 @@ def _one(
         res.board_error_mm = 1000 * max(abs(b.width - truth.board.width),
                                         abs(b.height - truth.board.height))
     try:
-        from imfurn.cli.board import render_board_figure
+        from imfurn.report.board import render_board_figure
 
         fig = render_board_figure(model, (session.before, session.after))
         res.files["board"] = str(write_png(d / "board.png", fig, "board figure"))
@@ -264,7 +265,7 @@ def run_demo(
     """Run the demo for ``kinds`` (default: every installed kind) and write the report to
     ``out``; returns one :class:`DemoResult` per kind (a kind that fails does not stop the
     others)."""
-    from imfurn.plugins import default_registry
+    from imfurn.plugin.registry import default_registry
     from imfurn.store import ModelStore
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

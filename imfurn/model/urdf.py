@@ -25,7 +25,7 @@ import numpy as np
 from imfurn.errors import InputError
 from imfurn.geometry import invert, rigid_problem, unit
 from imfurn.models import IMModel, check_kind_name
-from imfurn.plugins import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry
 
 __all__ = ["ExportError", "URDFJoint", "joint_from_motion", "to_urdf"]
 

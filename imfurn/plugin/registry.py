@@ -28,10 +28,10 @@ import numpy as np
 import pluggy
 from pydantic import ValidationError
 
-from imfurn import hookspecs
 from imfurn.errors import PluginError, UnknownKind
 from imfurn.geometry import rigid_problem
 from imfurn.models import Articulation, BoardGeometry, KindInfo
+from imfurn.plugin import hookspecs
 
 log = logging.getLogger(__name__)
 

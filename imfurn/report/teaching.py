@@ -35,7 +35,7 @@ def teaching_figure(session: TeachSession, phases: Phases | None, out: str | Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from imfurn.modeling import hand_trajectory
+    from imfurn.model.build import hand_trajectory
 
     out = check_output_path(out, "teaching figure")  # before any drawing
     traj = hand_trajectory(session)
