@@ -62,6 +62,11 @@ from imfurn.errors import FormatError, InputError, RobotError
 
 __all__ = [
     "BUNDLED_SPEC",
+    "BASES",
+    "Base",
+    "DiffDrive",
+    "Fixed",
+    "Omni",
     "ERD_PREFIX",
     "PACKAGE_PREFIX",
     "FrameMount",
@@ -380,7 +385,91 @@ def bundled_robot_spec() -> RobotSpec:
 # --------------------------------------------------------------------------------------------
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_NU = {"diff_drive": 2, "omni": 3, "none": 0}
+class Base:
+    """How a robot's base moves: the strategy the planner, the teacher and the manipulability
+    criterion ask instead of branching on the base type.
+
+    A base has ``nu`` planar inputs ``u``; :meth:`S` maps them to the planar velocity
+    ``(x_dot, y_dot, phi_dot)`` (world axes) at heading ``phi`` (the top-left block of the
+    paper's eq. 2 ``S(phi)``).
+    """
+
+    #: the RobotSpec's ``base`` value
+    name: str = ""
+    #: number of base inputs
+    nu: int = 0
+    #: whether the base moves at all
+    mobile: bool = False
+    #: whether it can move in any planar direction (no nonholonomic constraint)
+    holonomic: bool = True
+
+    def S(self, phi: float) -> FloatArray:
+        """``(3, nu)``: planar velocity (world axes) from the base inputs at heading ``phi``."""
+        return np.zeros((3, self.nu))
+
+    def integrate(self, x: float, y: float, phi: float, u: FloatArray, dt: float) -> FloatArray:
+        """The planar pose ``(x, y, phi)`` after the base inputs ``u`` for ``dt`` seconds."""
+        return np.array([x, y, phi], dtype=np.float64)
+
+    def drive_directions(self, phi: float) -> FloatArray:
+        """``(k, 2)`` unit directions (world axes) in which the base can translate at heading
+        ``phi``; none for a fixed base."""
+        return np.zeros((0, 2))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class Fixed(Base):
+    """A base that does not move (an arm on a table): ``nu = 0``."""
+
+    name = "none"
+
+
+class DiffDrive(Base):
+    """A differential-drive base: ``u = (v, omega)``, forward speed and turn rate; it cannot
+    move sideways (the nonholonomic constraint of Bayle et al.)."""
+
+    name, nu, mobile, holonomic = "diff_drive", 2, True, False
+
+    def S(self, phi: float) -> FloatArray:
+        return np.array([[math.cos(phi), 0.0], [math.sin(phi), 0.0], [0.0, 1.0]])
+
+    def integrate(self, x: float, y: float, phi: float, u: FloatArray, dt: float) -> FloatArray:
+        """The exact arc of constant ``(v, omega)``."""
+        v, w = float(u[0]), float(u[1])
+        dphi = w * dt
+        if abs(dphi) > 1e-9:
+            r = v / w
+            x += r * (math.sin(phi + dphi) - math.sin(phi))
+            y -= r * (math.cos(phi + dphi) - math.cos(phi))
+        else:
+            mid = phi + 0.5 * dphi
+            x += v * dt * math.cos(mid)
+            y += v * dt * math.sin(mid)
+        return np.array([x, y, phi + dphi], dtype=np.float64)
+
+    def drive_directions(self, phi: float) -> FloatArray:
+        return np.array([[math.cos(phi), math.sin(phi)]])
+
+
+class Omni(Base):
+    """An omnidirectional base: ``u = (x_dot, y_dot, phi_dot)`` in world axes."""
+
+    name, nu, mobile, holonomic = "omni", 3, True, True
+
+    def S(self, phi: float) -> FloatArray:
+        return np.eye(3)
+
+    def integrate(self, x: float, y: float, phi: float, u: FloatArray, dt: float) -> FloatArray:
+        return np.array([x + dt * u[0], y + dt * u[1], phi + dt * u[2]], dtype=np.float64)
+
+    def drive_directions(self, phi: float) -> FloatArray:
+        return np.eye(2)
+
+
+#: the base strategy of each RobotSpec ``base`` value
+BASES: dict[str, type[Base]] = {b.name: b for b in (Fixed, DiffDrive, Omni)}
 _IK_STALL = 30  # iterations without a 0.1 % error improvement before IK gives up
 _IK_DAMP_SCALE = 0.01  # error norm below which the IK damping shrinks linearly
 
@@ -512,10 +601,13 @@ class MobileManipulator:
         self.data: pin.Data = model.createData()
         self.name: str = spec.name
         self.base: str = spec.base
+        """The spec's base type; ask :attr:`drive` rather than comparing this string."""
+        self.drive: Base = BASES[spec.base]()
+        """How the base moves (:class:`Fixed`, :class:`DiffDrive`, :class:`Omni`)."""
         self.n_arm: int = len(spec.arm_joints)
         self.nq: int = 3 + self.n_arm
         """Length of ``q``."""
-        self.nu: int = _NU[spec.base] + self.n_arm
+        self.nu: int = self.drive.nu + self.n_arm
         """Number of whole-body inputs: columns of :meth:`whole_body_jacobian`."""
         self.arm_joint_names: tuple[str, ...] = tuple(spec.arm_joints)
         self.gripper_joint_names: tuple[str, ...] = tuple(spec.gripper_joints)
@@ -620,13 +712,10 @@ class MobileManipulator:
         diff_drive: ``u = (v, omega, theta_dot)``, ``S = [[cos phi, 0], [sin phi, 0], [0, 1]]``
         (+) ``I_n``; omni: ``S = I``; none: the base rows are zero.
         """
-        n, k = self.n_arm, _NU[self.base]
+        n, k = self.n_arm, self.drive.nu
         S = np.zeros((3 + n, k + n))
         S[3:, k:] = np.eye(n)
-        if self.base == "diff_drive":
-            S[0, 0], S[1, 0], S[2, 1] = math.cos(phi), math.sin(phi), 1.0
-        elif self.base == "omni":
-            S[:3, :3] = np.eye(3)
+        S[:3, :k] = self.drive.S(phi)
         return S
 
     def integrate(self, q: Any, u: Any, dt: float = 1.0) -> FloatArray:
@@ -639,22 +728,9 @@ class MobileManipulator:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (self.nu,):
             raise InputError(f"expected u of shape ({self.nu},), got {u.shape}", field="u")
-        k = _NU[self.base]
+        k = self.drive.nu
         q[3:] += dt * u[k:]
-        if self.base == "diff_drive":
-            v, w = u[0], u[1]
-            phi0, dphi = q[2], w * dt
-            if abs(dphi) > 1e-9:
-                r = v / w
-                q[0] += r * (math.sin(phi0 + dphi) - math.sin(phi0))
-                q[1] -= r * (math.cos(phi0 + dphi) - math.cos(phi0))
-            else:
-                mid = phi0 + 0.5 * dphi
-                q[0] += v * dt * math.cos(mid)
-                q[1] += v * dt * math.sin(mid)
-            q[2] = phi0 + dphi
-        elif self.base == "omni":
-            q[:3] += dt * u[:3]
+        q[:3] = self.drive.integrate(q[0], q[1], q[2], u[:k], dt)
         return q
 
     # -- forward kinematics ------------------------------------------------------------------
@@ -787,17 +863,14 @@ class MobileManipulator:
         """
         q = self._q(q)
         Jw, rx, ry = self._world_parts(q)
-        if self.base == "none":
-            return Jw
-        k = _NU[self.base]
+        k = self.drive.nu
         J = np.zeros((6, k + self.n_arm))
         J[:, k:] = Jw
-        if self.base == "diff_drive":
-            J[0, 0], J[1, 0] = math.cos(q[2]), math.sin(q[2])
-            J[0, 1], J[1, 1], J[5, 1] = -ry, rx, 1.0
-        else:
-            J[0, 0] = J[1, 1] = J[5, 2] = 1.0
-            J[0, 2], J[1, 2] = -ry, rx
+        if k:  # the hand moves with the base: planar velocity, then the lever arm of phi_dot
+            B = self.drive.S(q[2])
+            J[0, :k] = B[0] - ry * B[2]
+            J[1, :k] = B[1] + rx * B[2]
+            J[5, :k] = B[2]
         return J
 
     # -- inverse kinematics ------------------------------------------------------------------
