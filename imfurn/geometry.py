@@ -16,8 +16,10 @@ core can score every kind the same way.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_coeffs
@@ -52,6 +54,54 @@ def invert(T: np.ndarray) -> np.ndarray:
     out[:3, :3] = R.T
     out[:3, 3] = -R.T @ T[:3, 3]
     return out
+
+
+def planar_pose(x: float, y: float, phi: float) -> np.ndarray:
+    """``T_a_b`` of a planar pose: translation ``(x, y, 0)``, rotation ``phi`` about z."""
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: Any) -> Any:
+    """Angles wrapped into ``[-pi, pi)`` (a float for a float, an array for an array)."""
+    w = (np.asarray(a, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
+    """Damped least-squares pseudo-inverse ``J^T (J J^T + mu^2 I)^-1`` of one ``(m, n)`` matrix
+    or a stack ``(K, m, n)`` (Nakamura's singularity-robust inverse)."""
+    Jt = np.swapaxes(J, -1, -2)
+    A = J @ Jt + (damping * damping) * np.eye(J.shape[-2])
+    return np.swapaxes(np.linalg.solve(A, J), -1, -2)
+
+
+def convex_signed_distance(
+    points: np.ndarray, polygons: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance ``(N,)`` of planar points ``(N, 2)`` to convex polygons ``(N, k, 2)`` (one
+    per point; either orientation; negative inside) and its gradient ``(N, 2)``."""
+    P = np.asarray(points, dtype=np.float64)
+    Q = np.asarray(polygons, dtype=np.float64)
+    A = Q
+    AB = np.roll(Q, -1, axis=1) - A
+    AP = P[:, None, :] - A
+    t = np.clip(
+        np.einsum("nki,nki->nk", AP, AB) / np.maximum(np.einsum("nki,nki->nk", AB, AB), 1e-18),
+        0.0,
+        1.0,
+    )
+    E = AP - t[..., None] * AB
+    d2 = np.einsum("nki,nki->nk", E, E)
+    cross = AB[..., 0] * AP[..., 1] - AB[..., 1] * AP[..., 0]
+    inside = np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)
+    k = np.argmin(d2, axis=1)
+    rows = np.arange(P.shape[0])
+    d = np.sqrt(d2[rows, k])
+    e = E[rows, k]
+    g = e / np.maximum(d, 1e-12)[:, None]
+    g = np.where(inside[:, None], -g, g)
+    return np.where(inside, -d, d), g
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:

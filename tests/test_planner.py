@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from imfurn.geometry import convex_signed_distance
 from imfurn.planning import Plan, Planner, PlannerConfig, furniture_pose
 from imfurn.planning.maps import Map2D
-from imfurn.planning.planner import convex_signed_distance
 from imfurn.robot import MobileManipulator, bundled_robot_spec
 from imfurn.sim.execute import PlanningScene, random_scene
 

@@ -66,6 +66,7 @@ import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
 from imfurn.errors import ImfurnError, InputError, PlanningError
+from imfurn.geometry import convex_signed_distance
 from imfurn.models import IMModel
 from imfurn.planning.collision import Box, RobotCollisionModel
 from imfurn.planning.manipulability import CMode, ErrorModel, Manipulability
@@ -308,35 +309,6 @@ def check_start(T_world_furniture: FloatArray, xy: Any, *, field: str = "q0") ->
 # --------------------------------------------------------------------------------------------
 # small geometry
 # --------------------------------------------------------------------------------------------
-
-
-def convex_signed_distance(
-    points: FloatArray, polygons: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Signed distance ``(N,)`` of points ``(N, 2)`` to convex polygons ``(N, k, 2)`` (one
-    per point; either orientation; negative inside) and its gradient ``(N, 2)``."""
-    P = np.asarray(points, dtype=np.float64)
-    Q = np.asarray(polygons, dtype=np.float64)
-    A = Q
-    B = np.roll(Q, -1, axis=1)
-    AB = B - A
-    AP = P[:, None, :] - A
-    t = np.clip(
-        np.einsum("nki,nki->nk", AP, AB) / np.maximum(np.einsum("nki,nki->nk", AB, AB), 1e-18),
-        0.0,
-        1.0,
-    )
-    E = AP - t[..., None] * AB
-    d2 = np.einsum("nki,nki->nk", E, E)
-    cross = AB[..., 0] * AP[..., 1] - AB[..., 1] * AP[..., 0]
-    inside = np.all(cross > 0, axis=1) | np.all(cross < 0, axis=1)
-    k = np.argmin(d2, axis=1)
-    rows = np.arange(P.shape[0])
-    d = np.sqrt(d2[rows, k])
-    e = E[rows, k]
-    g = e / np.maximum(d, 1e-12)[:, None]
-    g = np.where(inside[:, None], -g, g)
-    return np.where(inside, -d, d), g
 
 
 def _planar(x: float, y: float, phi: float) -> FloatArray:

@@ -38,7 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import ConvexHull
 
 from imfurn.errors import InputError
-from imfurn.geometry import invert, make_pose
+from imfurn.geometry import convex_signed_distance, invert, make_pose
 from imfurn.models import (
     BoardGeometry,
     FrontBoardModel,
@@ -49,7 +49,6 @@ from imfurn.models import (
 from imfurn.planning.collision import Obstacle, RobotCollisionModel
 from imfurn.planning.maps import Map2D
 from imfurn.planning.plan import Plan
-from imfurn.planning.planner import convex_signed_distance
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator
 from imfurn.sim.furniture import Furniture, FurnitureSpec

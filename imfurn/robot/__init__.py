@@ -84,7 +84,7 @@ ERD_PREFIX = "example-robot-data://"
 BUNDLED_SPEC = "imfurn_katana.json"
 """File name of the default robot's spec inside ``imfurn/robots/``."""
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parent.parent  # the imfurn package
 #: largest robot spec file read (a spec is a few kilobytes)
 MAX_SPEC_BYTES = 16 * 1024 * 1024
 #: largest URDF file handed to pinocchio
