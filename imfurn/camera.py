@@ -1,8 +1,9 @@
 """Pinhole camera model shared by the simulator, the session format and perception.
 
-Frames: the camera OPTICAL frame has x right, y down, z forward; pixel ``(u, v)`` (column, row)
-has its centre at integer coordinates, ``u = fx * x / z + cx``, ``v = fy * y / z + cy``.  No lens
-distortion (rectify images before they enter a session bundle).
+In: intrinsics (pixels), points in the **camera** optical frame (x right, y down, z forward),
+or an eye and a target in the **world**.  Out: pixels ``(u, v)`` (column, row; centres at
+integer coordinates, ``u = fx * x / z + cx``, ``v = fy * y / z + cy``; no lens distortion:
+rectify images first) or ``T_world_camera``.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The published JSON Schemas of every file format, in one place above the stages that define
 them (models, plans, maps, session bundles).
 
-``python -m imfurn.schemas docs/schema`` rewrites ``docs/schema/``; a test keeps the files in
-step with the code.
+In: the pydantic models.  Out: ``<stem>.schema.json`` files; ``python -m imfurn.schemas
+docs/schema`` rewrites ``docs/schema/`` and a test keeps the files in step with the code.
 """
 
 from __future__ import annotations

@@ -1,16 +1,8 @@
-"""Conformance kit for furniture-kind plugins, in the style of pandas' extension-array tests.
+"""Conformance kit for furniture-kind plugins: subclass :class:`KindPluginSuite` in your tests.
 
-A plugin's own test-suite subclasses :class:`KindPluginSuite` and names its kind and module::
-
-    from imfurn.testing import KindPluginSuite
-    import imfurn_flap
-
-    class TestFlap(KindPluginSuite):
-        kind = "flap"
-        plugin = imfurn_flap
-
-Every test then runs against the plugin, registered alone *and* beside the other installed
-kinds, through the same entry points the core uses.  The kit needs pytest.
+In: a kind's name and its plugin module (class attributes ``kind`` and ``plugin``).  Out: pytest
+tests run against the plugin registered alone and beside the other installed kinds, through the
+entry points the core uses.  The kit needs pytest.
 """
 
 from __future__ import annotations

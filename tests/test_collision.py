@@ -6,9 +6,9 @@ import numpy as np
 
 
 def _box_at(p: np.ndarray, half: float) -> tuple[str, np.ndarray, np.ndarray]:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return ("cube", T, np.full(3, half))
+    T_world_box = np.eye(4)
+    T_world_box[:3, 3] = p
+    return ("cube", T_world_box, np.full(3, half))
 
 
 def test_box_distance_far_near_and_inside(robot, col) -> None:

@@ -129,3 +129,18 @@ def test_full_pipeline_session_to_execution(robot, col, kind) -> None:
     rep = execute(plan, sc.furniture, robot, sc.world_map, collision_model=col)
     assert rep.collisions == 0
     assert rep.max_handle_deviation < 0.02  # the model's articulation error, a few mm
+
+
+def test_scene_generator_keeps_its_old_import_path() -> None:
+    import imfurn.sim.execute as old
+    import imfurn.sim.scenes as new
+
+    for name in (
+        "PlanningScene",
+        "default_handle_heights",
+        "furniture_map",
+        "model_for_furniture",
+        "random_scene",
+        "scene_from_session",
+    ):
+        assert getattr(old, name) is getattr(new, name)

@@ -419,7 +419,7 @@ def test_absurd_input_is_refused_naming_the_field_and_sample(positions, kwargs, 
 
 
 def test_a_huge_direction_is_normalised_without_overflow():
-    from imfurn.model.analysis import _direction
+    from imfurn.model.inputs import _direction
 
     v = _direction((1e308, 1e308, 0.0), "my.csv", "up")
     np.testing.assert_allclose(v, [np.sqrt(0.5), np.sqrt(0.5), 0.0])

@@ -15,7 +15,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "imfurn"
 
 #: each stage, and the stages it may import (errors, limits, geometry, _files, camera, models
 #: and robot are the bottom every stage may use)
-BOTTOM = {"errors", "limits", "geometry", "_files", "_compat", "camera", "models", "robot", "io"}
+BOTTOM = {"errors", "limits", "geometry", "_files", "_compat", "_types", "camera", "models"}
+BOTTOM |= {"robot", "io"}
 MAY_IMPORT: dict[str, set[str]] = {
     "io": {"io"},
     "plugin": {"plugin"},

@@ -30,13 +30,13 @@ def test_error_poses_match_first_order_twists(robot: MobileManipulator) -> None:
     same error to first order."""
     import pinocchio as pin
 
-    T = robot.hand_pose_base(robot.neutral_arm())
+    T_base_hand = robot.hand_pose_base(robot.neutral_arm())
     e = ErrorModel().samples()[:6] * 0.01  # tiny errors: first order holds
-    Ts = error_poses(T, e)
-    tw = error_twists(T[:3, 3], e)
-    for Tk, t in zip(Ts, tw, strict=True):
-        dp = Tk[:3, 3] - T[:3, 3]
-        dr = pin.log3(Tk[:3, :3] @ T[:3, :3].T)
+    T_base_targets = error_poses(T_base_hand, e)
+    tw = error_twists(T_base_hand[:3, 3], e)
+    for T_base_target, t in zip(T_base_targets, tw, strict=True):
+        dp = T_base_target[:3, 3] - T_base_hand[:3, 3]
+        dr = pin.log3(T_base_target[:3, :3] @ T_base_hand[:3, :3].T)
         np.testing.assert_allclose(np.r_[dp, dr], t, atol=1e-6)
 
 
@@ -80,13 +80,14 @@ def test_trials_keep_the_hand_in_place(robot: MobileManipulator) -> None:
         res = m.trials(th)
         assert res.motions.shape == (5, 2)  # none, forward, back, left, right
         q0 = robot.configuration(0.0, 0.0, 0.0, th)
-        T0 = robot.hand_pose(q0)
+        T_world_hand0 = robot.hand_pose(q0)
         for mot, thk in zip(res.motions[1:], res.thetas[1:], strict=True):
-            B = m._motion_pose(mot)
-            x, y, phi = B[0, 3], B[1, 3], math.atan2(B[1, 0], B[0, 0])
-            T = robot.hand_pose(robot.configuration(x, y, phi, thk))
+            T_base_newbase = m._motion_pose(mot)
+            x, y = T_base_newbase[0, 3], T_base_newbase[1, 3]
+            phi = math.atan2(T_base_newbase[1, 0], T_base_newbase[0, 0])
+            T_world_hand = robot.hand_pose(robot.configuration(x, y, phi, thk))
             tol = 6e-3 if mode == "fast" else 1e-4  # fast: one linearised step of 3 cm
-            assert np.linalg.norm(T[:3, 3] - T0[:3, 3]) < tol
+            assert np.linalg.norm(T_world_hand[:3, 3] - T_world_hand0[:3, 3]) < tol
         assert res.best == int(np.argmin(res.costs))
 
 
@@ -104,9 +105,11 @@ def test_platform_term_points_downhill(robot: MobileManipulator) -> None:
         # re-solve the arm after the platform motion m and compare C
         sub = Manipulability(robot, mode="fast", trial_step=(abs(mvec[0]) + 1e-9,
                                                              abs(mvec[1]) + 1e-9))
-        B = sub._motion_pose(mvec)
-        T = robot.hand_pose_base(t)
-        q, ok, _ = robot.ik(np.linalg.inv(B) @ T, robot.configuration(0, 0, 0, t), tol=1e-6)
+        T_base_newbase = sub._motion_pose(mvec)
+        T_base_hand = robot.hand_pose_base(t)
+        q, ok, _ = robot.ik(
+            np.linalg.inv(T_base_newbase) @ T_base_hand, robot.configuration(0, 0, 0, t), tol=1e-6
+        )
         improved += m.cost(q[3:]) < res.costs[0]
     assert tested >= 6
     assert improved >= 0.8 * tested

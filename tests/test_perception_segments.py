@@ -5,7 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from imfurn.perception.segments import N_BINS, _sobel, canny_image, edge_bins, work_image
+from imfurn.perception.edges import _sobel
+from imfurn.perception.segments import N_BINS, canny_image, edge_bins, work_image
 
 
 def _image(seed: int = 0) -> np.ndarray:

@@ -163,7 +163,7 @@ def test_an_npy_header_claiming_a_terabyte(copy) -> None:
 
 
 def test_the_number_of_scan_points_is_bounded(copy, monkeypatch) -> None:
-    import imfurn.io.session as mod
+    import imfurn.io.session_read as mod
 
     monkeypatch.setattr(mod, "MAX_SCAN_POINTS", 1000)
     monkeypatch.setattr(mod.np, "load", lambda *a, **k: pytest.fail("the scan was read"))
@@ -200,7 +200,7 @@ def test_a_ply_scan_loads(session, tmp_path) -> None:
     ids=["bomb", "too-many-pixels", "not-the-intrinsics"],
 )
 def test_a_large_png_is_refused_before_it_is_decoded(copy, monkeypatch, w, h, match) -> None:
-    import imfurn.io.session as mod
+    import imfurn.io.session_read as mod
 
     (copy / "before.png").write_bytes(png_header(w, h))  # a 2.4 GB decode without the check
     monkeypatch.setattr(mod.cv2, "imread", lambda *a: pytest.fail("the image was decoded"))

@@ -18,6 +18,8 @@ import numpy as np
 import pytest
 
 import imfurn.planning.maps as maps
+import imfurn.planning.maps.edges as map_edges
+import imfurn.planning.maps.limits as map_limits
 from imfurn.cli import main
 from imfurn.errors import FormatError, InputError, OutputError
 from imfurn.planning import Plan, Planner, PlannerConfig
@@ -162,6 +164,7 @@ def test_small_map_many_points_is_chunked() -> None:
 import tracemalloc
 import numpy as np
 import imfurn.planning.maps as maps
+import imfurn.planning.maps.edges as map_edges
 rng = np.random.default_rng(1)
 polys = []
 for _ in range(5):
@@ -176,7 +179,7 @@ sd = m.signed_distance(P)
 peak = tracemalloc.get_traced_memory()[1]
 tracemalloc.stop()
 assert peak < 400e6, peak
-parts = [maps._Edges(polys)._query_dense(P[i : i + 1000])[0] for i in range(0, len(P), 1000)]
+parts = [map_edges.Edges(polys)._query_dense(P[i : i + 1000])[0] for i in range(0, len(P), 1000)]
 assert np.array_equal(sd, np.concatenate(parts))
 """,
         gib=2,
@@ -209,15 +212,15 @@ def test_indexed_query_gives_the_dense_answers() -> None:
             0.5 * (V[:-1] + V[1:])[rng.integers(0, len(V) - 1, 200)],
             np.round(rng.uniform(-6, 6, (200, 2)), 1),
         ])
-        edges = maps._Edges(polys)
-        assert len(edges.a) > maps._DENSE_EDGES
+        edges = map_edges.Edges(polys)
+        assert len(edges.a) > map_edges.DENSE_EDGES
         sd0, near0 = edges._query_dense(P)
         sd1, near1 = edges.query(P)
         np.testing.assert_array_equal(sd0.view(np.uint64), sd1.view(np.uint64))
         np.testing.assert_array_equal(near0.view(np.uint64), near1.view(np.uint64))
     boxes = [np.array(b) for b in _boxes(400)]
     P = np.concatenate([rng.uniform(4, 12, (3000, 2)), np.round(rng.uniform(4, 12, (500, 2)), 2)])
-    edges = maps._Edges(boxes)
+    edges = map_edges.Edges(boxes)
     sd0, near0 = edges._query_dense(P)
     sd1, near1 = edges.query(P)
     np.testing.assert_array_equal(sd0.view(np.uint64), sd1.view(np.uint64))
@@ -227,8 +230,8 @@ def test_indexed_query_gives_the_dense_answers() -> None:
 def test_map_size_limits_are_checked_before_anything_is_built(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(maps, "MAX_MAP_OBJECTS", 10)
-    monkeypatch.setattr(maps, "MAX_MAP_VERTICES", 100)
+    monkeypatch.setattr(map_limits, "MAX_MAP_OBJECTS", 10)
+    monkeypatch.setattr(map_limits, "MAX_MAP_VERTICES", 100)
     built: list[int] = []
     monkeypatch.setattr(maps.MapFile, "model_validate", lambda *a, **k: built.append(1))
     path = tmp_path / "map.json"

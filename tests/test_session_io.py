@@ -136,7 +136,7 @@ def test_not_a_bundle(tmp_path) -> None:
 
 
 def test_a_crash_while_writing_leaves_no_half_bundle(bundle, tmp_path, monkeypatch) -> None:
-    import imfurn.io.session as mod
+    import imfurn.io.session_write as mod
 
     s = TeachSession.load(bundle)
     target = tmp_path / "out"

@@ -78,9 +78,10 @@ def test_board_corners_follow_motion(kind: str) -> None:
     f = make(kind)
     motion = {"drawer": drawer, "sliding": sliding, "hinged": hinged}[kind]
     c0 = f.board_corners_world(0.0)
-    T_wf = f.T_world_furniture
+    T_world_furniture = f.T_world_furniture
     for q in (0.0, 0.1, 0.25):
-        expect = (T_wf @ motion(q) @ np.linalg.inv(T_wf) @ to_h(c0).T).T[:, :3]
+        T = T_world_furniture @ motion(q) @ np.linalg.inv(T_world_furniture)
+        expect = (T @ to_h(c0).T).T[:, :3]
         np.testing.assert_allclose(f.board_corners_world(q), expect, atol=1e-12)
     # corner order: TL, TR, BR, BL seen from the front; F faces world -x here (yaw = pi),
     # so the person's right (+y_F) is world -y.
@@ -115,21 +116,21 @@ def test_handle_stays_on_board(kind: str, handle: tuple[str, str]) -> None:
     hp_b = f.handle_point_board
     assert hp_b[0] == pytest.approx(f.spec.handle_standoff)
     for q in (0.0, 0.15, 0.3):
-        T_wb = f.board_pose_world(q)
-        T_bw = np.linalg.inv(T_wb)
+        T_world_board = f.board_pose_world(q)
+        T_board_world = np.linalg.inv(T_world_board)
         np.testing.assert_allclose(
-            T_bw[:3, :3] @ f.handle_point_world(q) + T_bw[:3, 3], hp_b, atol=1e-12
+            T_board_world[:3, :3] @ f.handle_point_world(q) + T_board_world[:3, 3], hp_b, atol=1e-12
         )
-        v = (T_bw @ to_h(np.asarray(f.meshes(q)["handle"].vertices)).T).T[:, :3]
+        v = (T_board_world @ to_h(np.asarray(f.meshes(q)["handle"].vertices)).T).T[:, :3]
         assert v[:, 0].min() >= -1e-9  # in front of the board's outer face
         assert np.all(np.abs(v[:, 1]) <= W / 2 + 1e-9) and np.all(np.abs(v[:, 2]) <= H / 2 + 1e-9)
         # grasp pose: origin at the handle point, z into the board, proper rotation
         G = f.grasp_pose_world(q)
         np.testing.assert_allclose(G[:3, 3], f.handle_point_world(q), atol=1e-12)
-        np.testing.assert_allclose(G[:3, 2], -T_wb[:3, 0], atol=1e-12)
+        np.testing.assert_allclose(G[:3, 2], -T_world_board[:3, 0], atol=1e-12)
         np.testing.assert_allclose(G[:3, :3].T @ G[:3, :3], np.eye(3), atol=1e-12)
         assert np.linalg.det(G[:3, :3]) == pytest.approx(1.0)
-        along = G[:3, 0] @ T_wb[:3, 1 if handle == ("bar", "horizontal") else 2]
+        along = G[:3, 0] @ T_world_board[:3, 1 if handle == ("bar", "horizontal") else 2]
         assert along == pytest.approx(1.0)
 
 
@@ -225,8 +226,8 @@ def laser_pose(f: Furniture) -> np.ndarray:
 
 
 def board_mask(f: Furniture, pts_world: np.ndarray, q: float, margin: float = 0.02) -> np.ndarray:
-    T_bw = np.linalg.inv(f.board_pose_world(q))
-    p = pts_world @ T_bw[:3, :3].T + T_bw[:3, 3]
+    T_board_world = np.linalg.inv(f.board_pose_world(q))
+    p = pts_world @ T_board_world[:3, :3].T + T_board_world[:3, 3]
     hy, hz = f.spec.handle_position
     off_handle = (np.abs(p[:, 1] - hy) > 0.08) | (np.abs(p[:, 2] - hz) > 0.03)
     return (
@@ -401,3 +402,14 @@ def test_project_behind_camera_is_nan() -> None:
     np.testing.assert_allclose(uv[1], [319.5 + 525 * 0.05, 239.5 - 525 * 0.1])
     assert np.isnan(uv[2]).all()
     assert project(np.array([0.0, 0.0, 1.0]), K).shape == (2,)
+
+
+def test_sensor_names_keep_their_old_import_path() -> None:
+    import imfurn.sim.laser as laser
+    import imfurn.sim.raycast as raycast
+    import imfurn.sim.render as render
+    import imfurn.sim.sensors as sensors
+
+    assert sensors.TiltingLaser is laser.TiltingLaser and sensors.LaserScan is laser.LaserScan
+    assert sensors.Scene is raycast.Scene and sensors.Material is raycast.Material
+    assert sensors.Camera is render.Camera and sensors.Rendering is render.Rendering

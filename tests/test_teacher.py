@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from imfurn.errors import ImfurnError, InputError
+from imfurn.geometry import transform_points
 from imfurn.plugin.registry import default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, example_robot_data_dir
 from imfurn.sim import Furniture, FurnitureSpec
@@ -135,8 +136,7 @@ def test_hand_follows_the_kinds_motion(sessions, katana, case) -> None:
     e_tb = np.linalg.norm(positions(katana, q_tb) - truth.T_world_hand[:, :3, 3], axis=1)
     assert e_tb.max() < 0.004
     # replay: recorded joints + RECORDED odometry -> the kind's motion within a few cm
-    T = truth.T_world_odom
-    P = positions(katana, q_rec) @ T[:3, :3].T + T[:3, 3]
+    P = transform_points(truth.T_world_odom, positions(katana, q_rec))
     e_odo = np.linalg.norm(P[h] - truth.T_world_handle[h, :3, 3], axis=1)
     assert e_odo.max() < 0.05
     # the opening was substantial and the furniture moved the hand

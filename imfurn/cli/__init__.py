@@ -8,14 +8,12 @@ Exit codes: 0 success, 1 a furniture motion no kind explains or a plan that fail
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
-import os
 import re
 import sys
 from collections.abc import Sequence
 
-from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_NO_KIND, EXIT_OK
+from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_NO_KIND, EXIT_OK, silence_stdout
 from imfurn.errors import ImfurnError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_NO_KIND", "EXIT_OK", "build_parser", "main"]
@@ -59,14 +57,6 @@ def _join_negative_lists(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null after its reader went away (``imfurn ... | head``), so the
-    interpreter's final flush does not raise again."""
-    with contextlib.suppress(OSError, ValueError):
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``imfurn`` command; returns the exit code."""
     parser = build_parser()
@@ -83,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"imfurn: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader took what it wanted (``| head``): not a failure
-        _silence_stdout()
+        silence_stdout()
         return EXIT_OK
     except KeyboardInterrupt:
         print("imfurn: interrupted", file=sys.stderr)

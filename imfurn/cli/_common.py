@@ -1,9 +1,12 @@
-"""Shared pieces of the ``imfurn`` command: exit codes and argument types."""
+"""Shared pieces of the ``imfurn`` command: exit codes, argument types and output helpers."""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -57,3 +60,21 @@ def vector(text: str) -> tuple[float, float, float]:
 def read_model(path: str | Path) -> IMModel:
     """An IM-model JSON file, or a FormatError naming the file and the bad field."""
     return read_model_file(IMModel, path, "IM-model")
+
+
+def aligned(rows: Sequence[Sequence[str]]) -> list[str]:
+    """The lines of a plain-text table: every column but the last padded to its widest cell,
+    two spaces apart (the last, free text, is not padded)."""
+    k = len(rows[0]) - 1
+    widths = [max(len(r[i]) for r in rows) for i in range(k)]
+    return ["  ".join(c.ljust(w) for c, w in zip(r[:k], widths, strict=True)) + "  " + r[k]
+            for r in rows]
+
+
+def silence_stdout() -> None:
+    """Point stdout at /dev/null after its reader went away (``imfurn ... | head``), so the
+    interpreter's final flush does not raise again."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from imfurn._files import check_output_path
-from imfurn.cli._common import EXIT_OK, read_model
-from imfurn.errors import InputError
+from imfurn.cli._common import EXIT_OK
 
 __all__ = ["add_commands"]
 
@@ -25,24 +23,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_show)
 
 
-def _load(args: argparse.Namespace):  # noqa: ANN202 - (model, session | None)
-    from imfurn.io.session import MANIFEST, TeachSession
-
-    path = Path(args.model)
-    session = TeachSession.load(args.session) if args.session else None
-    if path.is_dir() and (path / MANIFEST).exists():
-        from imfurn.model.build import build_model
-
-        session = session or TeachSession.load(path)
-        return build_model(session, source=str(path)), session  # the board included
-    if not path.is_file():
-        raise InputError("no such model file or session folder", source=str(path))
-    return read_model(path), session
-
-
 def _show(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "figure")  # before the (slow) model building
-    model, session = _load(args)
+    from imfurn.model.build import model_from_path
+
+    model, session = model_from_path(args.model, args.session)
     images = None if session is None else (session.before, session.after)
     from imfurn.report.board import render_board_figure, write_png
 

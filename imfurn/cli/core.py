@@ -7,14 +7,12 @@ Output is written in one piece at the end (:func:`_emit`): a reader that stops e
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 import sys
 
 import numpy as np
 
-from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, vector
+from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, aligned, silence_stdout, vector
 from imfurn.errors import NoKindFits
 
 
@@ -54,13 +52,7 @@ def _plugins(args: argparse.Namespace) -> int:
     for s in statuses:
         status = s.status if not s.reason else f"{s.status}: {s.reason}"
         rows.append((s.name, s.version or "-", ", ".join(s.kinds) or "-", status))
-    widths = [max(len(r[i]) for r in rows) for i in range(3)]
-    return _emit(
-        "".join(
-            "  ".join(c.ljust(w) for c, w in zip(r[:3], widths, strict=True)) + "  " + r[3] + "\n"
-            for r in rows
-        )
-    )
+    return _emit("".join(line + "\n" for line in aligned(rows)))
 
 
 # ----------------------------------------------------------------------------- fit-track
@@ -126,11 +118,7 @@ def _emit(text: str) -> int:
         sys.stdout.write(text)
         sys.stdout.flush()
     except BrokenPipeError:
-        # point stdout at /dev/null so that the interpreter's last flush does not fail again
-        with contextlib.suppress(OSError, ValueError):
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-            os.close(devnull)
+        silence_stdout()
     return EXIT_OK
 
 

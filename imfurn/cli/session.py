@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -86,9 +87,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from imfurn.report.teaching import teaching_figure
     from imfurn.sim import simulate_session
 
-    reg = default_registry()
-    if args.kind not in reg.kinds():
-        reg.owner(args.kind)  # UnknownKind, before the default --out is built from the name
+    default_registry().owner(args.kind)  # UnknownKind, before --out is built from the name
     out = check_bundle_target(
         args.out or f"session-{args.kind}-{args.seed}",
         overwrite=args.force,
@@ -98,10 +97,11 @@ def _simulate(args: argparse.Namespace) -> int:
     session.save(out, overwrite=args.force)
     fig = teaching_figure(session, truth.teach.phases, out / "teaching.png")
     art = truth.articulation_world
-    unit, scale = ("m", 1.0) if art.joint_type == "prismatic" else ("deg", 57.29577951308232)
+    prismatic = art.joint_type == "prismatic"
+    opened, unit = (truth.opening, "m") if prismatic else (math.degrees(truth.opening), "deg")
     print(
         f"wrote {out}/ ({session.n_samples} samples, {truth.variant} {args.kind}, "
-        f"opened {truth.opening * scale:.2f} {unit}) and {fig.name}"
+        f"opened {opened:.2f} {unit}) and {fig.name}"
     )
     return EXIT_OK
 
@@ -126,7 +126,8 @@ def _model(args: argparse.Namespace) -> int:
         return EXIT_OK
     art = model.articulation
     lo, hi = art.q_range
-    rng = f"{(hi - lo):.3f} m" if art.joint_type == "prismatic" else f"{(hi - lo) * 57.2958:.1f}°"
+    span = hi - lo
+    rng = f"{span:.3f} m" if art.joint_type == "prismatic" else f"{math.degrees(span):.1f}°"
     print(f"kind        {model.kind} ({art.joint_type}, plugin {model.provenance['plugin']})")
     print(
         f"opening     {rng}; fit rms {art.rms * 1000:.1f} mm, "

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from imfurn._files import atomic_write_text, check_output_path
-from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_OK, read_model
+from imfurn.cli._common import EXIT_BAD_INPUT, EXIT_OK, aligned, read_model
 from imfurn.errors import OutputError
 
 
@@ -82,9 +82,8 @@ def _rows(entries, damaged: Sequence[str], db: str) -> int:
     rows = [("furniture", "version", "kind", "stored", "note")]
     rows += [(_cell(e.furniture_id), str(e.version), _cell(e.kind), _cell(e.created),
               _cell(e.note)) for e in entries]
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4])
+    for line in aligned(rows):
+        print(line)
     for what in damaged:
         print(f"imfurn: {db}: {what}", file=sys.stderr)
     return EXIT_BAD_INPUT if damaged else EXIT_OK

@@ -1,4 +1,7 @@
-"""Reading and writing imfurn's files: teaching-session bundles (:mod:`imfurn.io.session`)."""
+"""Reading and writing imfurn's files: teaching-session bundles (:mod:`imfurn.io.session`, read
+by :mod:`~imfurn.io.session_read`, written by :mod:`~imfurn.io.session_write`), ROS bags
+(:mod:`~imfurn.io.rosbag`) and hand tracks (:mod:`~imfurn.io.tracks`).  Poses of a session are
+in the teach frame (the odometry frame of the teaching session)."""
 
 from imfurn.io.session import (
     FORMAT_NAME,

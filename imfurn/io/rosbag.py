@@ -1,30 +1,13 @@
 """A teaching-session bundle assembled from a ROS 1 or ROS 2 bag (optional: ``pip install
 'imfurn[ros]'``, the pure-Python ``rosbags`` package).
 
-What is read (topic names are :class:`BagTopics`; message types as in ROS):
-
-- ``sensor_msgs/JointState``: the arm joints of the robot spec (and, when ``gripper_joint`` is
-  set, the finger opening in metres);
-- ``nav_msgs/Odometry``: the base's ``x, y`` and yaw (``T_odom_base``);
-- ``sensor_msgs/Image`` (``bgr8``, ``rgb8``, ``mono8``) or ``sensor_msgs/CompressedImage``: the
-  first message is the *before* image, the last the *after* image;
-- ``sensor_msgs/CameraInfo``: the intrinsics (its ``K``; images must be rectified);
-- ``sensor_msgs/PointCloud2``: the first cloud is the scan (``x, y, z`` float fields, in the
-  frame its header names, which must be a frame of the robot; organised when ``height > 1``).
-
-Joint states and odometry are resampled onto a common clock every ``period`` seconds (linear
-interpolation; yaw unwrapped), the span both cover; each capture and the scan are attached to the
-sample nearest their stamp.  Times are header stamps (the bag's receive time where a stamp is 0).
-
-Every field is checked before it is used: ``period`` lies in [:data:`MIN_PERIOD`,
-:data:`MAX_PERIOD`] and gives at most :data:`MAX_SAMPLES` samples; an image's ``data`` holds
-``height x step`` bytes and at most :data:`~imfurn._files.MAX_IMAGE_PIXELS` pixels of the
-CameraInfo's size; a cloud holds at most :data:`~imfurn.io.session.MAX_SCAN_POINTS` points, its
-``data`` the bytes its ``height``, ``row_step`` and ``point_step`` say and each of ``x, y, z``
-lies inside a point; ``K`` is finite with positive focal lengths; joint positions lie within the
-URDF's limits up to :data:`~imfurn.io.session.JOINT_LIMIT_TOLERANCE_RAD` (``_M`` for prismatic
-joints); a gripper joint a hair below 0 (at most :data:`GRIPPER_SLACK` m) is read as closed.
-Points of an unorganised cloud (``height`` 1) that are NaN in x, y and z are dropped.
+In: a bag with ``JointState``, ``Odometry`` (``T_teach_base``), ``Image`` / ``CompressedImage``,
+``CameraInfo`` and ``PointCloud2`` topics (:class:`BagTopics`).  Out: a
+:class:`~imfurn.io.session.TeachSession`: joints and odometry resampled every ``period`` s, the
+first and last image as the before and after captures, the first cloud as the scan (in the
+robot frame its header names), each attached to the sample nearest its stamp.  Every field is
+checked before use (sizes, finiteness, URDF limits); a bad one is a
+:class:`~imfurn.errors.FormatError` naming the bag, topic and message.
 """
 
 from __future__ import annotations
@@ -34,6 +17,7 @@ import math
 import os
 import stat
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -44,13 +28,9 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from imfurn._files import MAX_IMAGE_PIXELS
 from imfurn.camera import CameraIntrinsics
 from imfurn.errors import FormatError, InputError
-from imfurn.io.session import (
-    MAX_SCAN_POINTS,
-    TeachSession,
-    _check_points,
-    _limit_violation,
-    robot_reference,
-)
+from imfurn.io.session import TeachSession, robot_reference
+from imfurn.io.session_checks import limit_violation
+from imfurn.io.session_format import MAX_SCAN_POINTS, check_points
 from imfurn.models import TeachLog, TeachSample
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
@@ -198,9 +178,9 @@ def _cloud(msg: Any, source: str, topic: str) -> np.ndarray:
                               f"{ps} bytes", source=source, field=f"{topic}.fields.{name}.offset")
         out[..., k] = np.ndarray((h, w), dtype=dt, buffer=raw, offset=off, strides=(rs, ps))
     if h > 1:
-        return _check_points(out, source)
+        return check_points(out, source)
     pts = out[0]
-    return _check_points(pts[~np.isnan(pts).all(axis=1)], source)
+    return check_points(pts[~np.isnan(pts).all(axis=1)], source)
 
 
 def _intrinsics(info: Any, source: str, topic: str) -> CameraIntrinsics:
@@ -262,17 +242,12 @@ def session_from_bag(
     message when something is missing or malformed.
     """
     try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
+        import rosbags.highlevel  # noqa: F401
+        import rosbags.typesys  # noqa: F401
     except ImportError as exc:  # pragma: no cover - the optional extra
         raise InputError("reading bags needs the optional extra: pip install 'imfurn[ros]'",
                          source=str(path)) from exc
-    if isinstance(period, bool) or not isinstance(period, (int, float)):
-        raise InputError(f"{period!r} is not a number (s)", field="period")
-    if not MIN_PERIOD <= period <= MAX_PERIOD:
-        raise InputError(f"{period} s is outside [{MIN_PERIOD:g}, {MAX_PERIOD:g}] s",
-                         field="period")
-    period = float(period)
+    period = _checked_period(period)
     topics = topics or BagTopics()
     if intrinsics is None and not topics.camera_info:
         raise InputError("without a camera_info topic the intrinsics must be given",
@@ -283,18 +258,48 @@ def session_from_bag(
     model = MobileManipulator(spec)
     src = str(path)
     _check_bag_path(Path(path))
+    wanted = _wanted_topics(topics, with_camera_info=intrinsics is None)
+    series = _read_series(Path(path), wanted, src)
+    resampled = _Resampled(series, spec, model, topics, period, src)
+    log = resampled.log()
+    return _assemble(path, series, wanted, log, resampled.nearest, spec, model, topics,
+                     intrinsics, kind)
+
+
+def _checked_period(period: Any) -> float:
+    if isinstance(period, bool) or not isinstance(period, (int, float)):
+        raise InputError(f"{period!r} is not a number (s)", field="period")
+    if not MIN_PERIOD <= period <= MAX_PERIOD:
+        raise InputError(f"{period} s is outside [{MIN_PERIOD:g}, {MAX_PERIOD:g}] s",
+                         field="period")
+    return float(period)
+
+
+def _wanted_topics(topics: BagTopics, *, with_camera_info: bool) -> dict[str, str]:
+    """What is read -> its topic; a topic given for two things is an InputError."""
     wanted = {"joint_states": topics.joint_states, "odometry": topics.odometry,
               "image": topics.image, "points": topics.points}
-    if topics.camera_info and intrinsics is None:
+    if topics.camera_info and with_camera_info:
         wanted["camera_info"] = topics.camera_info
     for key, topic in wanted.items():
         other = next(k for k, t in wanted.items() if t == topic)
         if other != key:
             raise InputError(f"topic {topic!r} is given for both {other} and {key}",
                              field=f"topics.{key}")
-    series: dict[str, list[tuple[float, Any]]] = {k: [] for k in wanted}
+    return wanted
+
+
+_Series = dict[str, list[tuple[float, Any]]]
+
+
+def _read_series(path: Path, wanted: dict[str, str], src: str) -> _Series:
+    """``(stamp, message)`` of each wanted topic, in bag order (the first cloud only)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    series: _Series = {k: [] for k in wanted}
     try:
-        with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as rd:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as rd:
             have = set(rd.topics)
             for key, topic in wanted.items():
                 if topic not in have:
@@ -321,81 +326,127 @@ def session_from_bag(
         raise
     except Exception as exc:  # rosbags raises its own error types for unreadable bags
         raise FormatError(f"cannot read the bag: {exc}", source=src) from exc
+    return series
 
-    names = list(spec.arm_joints)
-    js = sorted(series["joint_states"], key=lambda m: m[0])
-    odo = sorted(series["odometry"], key=lambda m: m[0])
-    if len(js) < 2 or len(odo) < 2:
-        raise FormatError("needs at least two joint states and two odometry messages",
-                          source=src, field="topics.joint_states" if len(js) < 2 else
-                          "topics.odometry")
-    t0, t1 = max(js[0][0], odo[0][0]), min(js[-1][0], odo[-1][0])
-    if not t1 > t0:
-        raise FormatError("joint states and odometry do not overlap in time", source=src)
-    n_grid = math.floor((t1 - t0) / period + 1e-9) + 1
-    if n_grid < 2:
-        raise FormatError(f"joint states and odometry overlap for {t1 - t0:.3g} s, less than "
-                          f"one period ({period:g} s)", source=src, field="period")
-    if n_grid > MAX_SAMPLES:
-        raise FormatError(f"{t1 - t0:.6g} s every {period:g} s would give {n_grid} samples; at "
-                          f"most {MAX_SAMPLES} (use a longer period)", source=src, field="period")
-    grid = t0 + period * np.arange(n_grid)
-    joint_cols: dict[str, tuple[list[float], list[float], list[int]]] = {}
-    for i, (t, m) in enumerate(js):
-        for n, p in zip(m.name, m.position, strict=False):
-            if not np.isfinite(p):
-                raise FormatError(f"joint {n} position {p} is not finite", source=src,
-                                  field=f"{topics.joint_states}.position", index=i)
-            col = joint_cols.setdefault(n, ([], [], []))
-            col[0].append(t)
-            col[1].append(float(p))
-            col[2].append(i)
-    wanted_joints = names + ([topics.gripper_joint] if topics.gripper_joint else [])
-    for n in wanted_joints:
-        if n not in joint_cols:
-            raise FormatError(f"joint {n!r} of robot {spec.name!r} is never in the joint states",
-                              source=src, field=f"{topics.joint_states}.name")
-        hit = _limit_violation(model, n, np.asarray(joint_cols[n][1]))
-        if hit is not None:  # index: of the joint state message
-            raise FormatError(hit[1], source=src, field=f"{topics.joint_states}.position",
-                              index=joint_cols[n][2][hit[0]])
-    jt = {n: np.interp(grid, np.asarray(joint_cols[n][0]), np.asarray(joint_cols[n][1]))
-          for n in wanted_joints}
-    if topics.gripper_joint:
-        _, raw, msg_index = joint_cols[topics.gripper_joint]
-        g = np.asarray(raw)
-        if np.any(g < -GRIPPER_SLACK):
-            k = int(np.flatnonzero(g < -GRIPPER_SLACK)[0])
-            raise FormatError(f"gripper joint {topics.gripper_joint!r} reads {g[k]:g} m; an "
-                              "opening cannot be negative", source=src,
-                              field=f"{topics.joint_states}.position", index=msg_index[k])
-        jt[topics.gripper_joint] = np.maximum(jt[topics.gripper_joint], 0.0)
-    ot = np.array([t for t, _ in odo])
-    ox = np.array([m.pose.pose.position.x for _, m in odo])
-    oy = np.array([m.pose.pose.position.y for _, m in odo])
-    oyaw = np.unwrap([_yaw(m.pose.pose.orientation) for _, m in odo])
-    if not (np.all(np.isfinite(ox)) and np.all(np.isfinite(oy)) and np.all(np.isfinite(oyaw))):
-        bad = int(np.flatnonzero(~np.isfinite(ox + oy + oyaw))[0])
-        raise FormatError("odometry is not finite", source=src,
-                          field=f"{topics.odometry}.pose", index=bad)
-    x, y, phi = (np.interp(grid, ot, v) for v in (ox, oy, oyaw))
-    try:
-        samples = [
-            TeachSample(
-                t=float(grid[i] - grid[0]), x=float(x[i]), y=float(y[i]), phi=float(phi[i]),
-                joints={n: float(jt[n][i]) for n in names},
-                gripper=float(jt[topics.gripper_joint][i]) if topics.gripper_joint else None,
-            )
-            for i in range(len(grid))
-        ]
-        log = TeachLog(robot=robot_reference(spec), period=period, samples=samples)
-    except ValidationError as exc:  # pragma: no cover - every value was checked above
-        raise FormatError(f"the resampled log is not valid: {exc.errors()[0]['msg']}",
-                          source=src) from exc
 
-    def nearest(t: float) -> int:
-        return int(np.clip(np.rint((t - grid[0]) / period), 0, len(grid) - 1))
+class _Resampled:
+    """Joint states and odometry resampled every ``period`` s over the span both cover."""
 
+    def __init__(self, series: _Series, spec: RobotSpec, model: MobileManipulator,
+                 topics: BagTopics, period: float, src: str) -> None:
+        self.spec, self.model, self.topics, self.period, self.src = (
+            spec, model, topics, period, src)
+        self.js = sorted(series["joint_states"], key=lambda m: m[0])
+        self.odo = sorted(series["odometry"], key=lambda m: m[0])
+        self.grid = self._grid()
+
+    def _grid(self) -> np.ndarray:
+        js, odo, period, src = self.js, self.odo, self.period, self.src
+        if len(js) < 2 or len(odo) < 2:
+            raise FormatError("needs at least two joint states and two odometry messages",
+                              source=src, field="topics.joint_states" if len(js) < 2 else
+                              "topics.odometry")
+        t0, t1 = max(js[0][0], odo[0][0]), min(js[-1][0], odo[-1][0])
+        if not t1 > t0:
+            raise FormatError("joint states and odometry do not overlap in time", source=src)
+        n_grid = math.floor((t1 - t0) / period + 1e-9) + 1
+        if n_grid < 2:
+            raise FormatError(f"joint states and odometry overlap for {t1 - t0:.3g} s, less "
+                              f"than one period ({period:g} s)", source=src, field="period")
+        if n_grid > MAX_SAMPLES:
+            raise FormatError(f"{t1 - t0:.6g} s every {period:g} s would give {n_grid} samples; "
+                              f"at most {MAX_SAMPLES} (use a longer period)", source=src,
+                              field="period")
+        return t0 + period * np.arange(n_grid)
+
+    def nearest(self, t: float) -> int:
+        """The sample nearest time ``t``."""
+        grid = self.grid
+        return int(np.clip(np.rint((t - grid[0]) / self.period), 0, len(grid) - 1))
+
+    def _joint_columns(self) -> dict[str, tuple[list[float], list[float], list[int]]]:
+        """Joint name -> (stamps, positions, joint state message indices)."""
+        cols: dict[str, tuple[list[float], list[float], list[int]]] = {}
+        for i, (t, m) in enumerate(self.js):
+            for n, p in zip(m.name, m.position, strict=False):
+                if not np.isfinite(p):
+                    raise FormatError(f"joint {n} position {p} is not finite", source=self.src,
+                                      field=f"{self.topics.joint_states}.position", index=i)
+                col = cols.setdefault(n, ([], [], []))
+                col[0].append(t)
+                col[1].append(float(p))
+                col[2].append(i)
+        return cols
+
+    def joints(self) -> dict[str, np.ndarray]:
+        """Arm (and gripper) joint positions on the grid, limits checked."""
+        topics, src, spec = self.topics, self.src, self.spec
+        cols = self._joint_columns()
+        wanted = list(spec.arm_joints) + ([topics.gripper_joint] if topics.gripper_joint else [])
+        for n in wanted:
+            if n not in cols:
+                raise FormatError(f"joint {n!r} of robot {spec.name!r} is never in the joint "
+                                  "states", source=src, field=f"{topics.joint_states}.name")
+            hit = limit_violation(self.model, n, np.asarray(cols[n][1]))
+            if hit is not None:  # index: of the joint state message
+                raise FormatError(hit[1], source=src, field=f"{topics.joint_states}.position",
+                                  index=cols[n][2][hit[0]])
+        jt = {n: np.interp(self.grid, np.asarray(cols[n][0]), np.asarray(cols[n][1]))
+              for n in wanted}
+        if topics.gripper_joint:
+            _, raw, msg_index = cols[topics.gripper_joint]
+            g = np.asarray(raw)
+            if np.any(g < -GRIPPER_SLACK):
+                k = int(np.flatnonzero(g < -GRIPPER_SLACK)[0])
+                raise FormatError(f"gripper joint {topics.gripper_joint!r} reads {g[k]:g} m; an "
+                                  "opening cannot be negative", source=src,
+                                  field=f"{topics.joint_states}.position", index=msg_index[k])
+            jt[topics.gripper_joint] = np.maximum(jt[topics.gripper_joint], 0.0)
+        return jt
+
+    def odometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, phi)`` = ``T_teach_base`` on the grid (yaw unwrapped before resampling)."""
+        odo = self.odo
+        ot = np.array([t for t, _ in odo])
+        ox = np.array([m.pose.pose.position.x for _, m in odo])
+        oy = np.array([m.pose.pose.position.y for _, m in odo])
+        oyaw = np.unwrap([_yaw(m.pose.pose.orientation) for _, m in odo])
+        if not (np.all(np.isfinite(ox)) and np.all(np.isfinite(oy))
+                and np.all(np.isfinite(oyaw))):
+            bad = int(np.flatnonzero(~np.isfinite(ox + oy + oyaw))[0])
+            raise FormatError("odometry is not finite", source=self.src,
+                              field=f"{self.topics.odometry}.pose", index=bad)
+        x, y, phi = (np.interp(self.grid, ot, v) for v in (ox, oy, oyaw))
+        return x, y, phi
+
+    def log(self) -> TeachLog:
+        """The resampled :class:`~imfurn.models.TeachLog` (times from the grid's start)."""
+        names, grip, grid = list(self.spec.arm_joints), self.topics.gripper_joint, self.grid
+        jt = self.joints()
+        x, y, phi = self.odometry()
+        try:
+            samples = [
+                TeachSample(
+                    t=float(grid[i] - grid[0]), x=float(x[i]), y=float(y[i]), phi=float(phi[i]),
+                    joints={n: float(jt[n][i]) for n in names},
+                    gripper=float(jt[grip][i]) if grip else None,
+                )
+                for i in range(len(grid))
+            ]
+            return TeachLog(robot=robot_reference(self.spec), period=self.period,
+                            samples=samples)
+        except ValidationError as exc:  # pragma: no cover - every value was checked above
+            raise FormatError(f"the resampled log is not valid: {exc.errors()[0]['msg']}",
+                              source=self.src) from exc
+
+
+def _assemble(
+    path: str | Path, series: _Series, wanted: dict[str, str], log: TeachLog,
+    nearest: Callable[[float], int], spec: RobotSpec, model: MobileManipulator,
+    topics: BagTopics, intrinsics: CameraIntrinsics | None, kind: str | None,
+) -> TeachSession:
+    """The session: the first and last image, the first cloud, attached to their samples."""
+    src = str(path)
     images = sorted(series["image"], key=lambda m: m[0])
     if len(images) < 2:
         raise FormatError("needs at least two images (before and after teaching)",

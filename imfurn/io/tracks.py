@@ -1,11 +1,9 @@
-"""Hand-track text files: CSV or whitespace-separated columns.
+"""Hand-track text files: CSV or whitespace-separated columns, in the **track** frame.
 
-Columns ``x y z`` (metres) or ``x y z qx qy qz qw`` (quaternion of the hand, its z axis the
-approach direction), optionally preceded by a time column ``t`` (seconds) — a time column is
-recognised only when a header row names it ``t``.  A header row is optional; lines starting with
-``#`` are comments.  UTF-8 text, with or without a byte-order mark (as spreadsheet programs
-write it); at most :data:`MAX_TRACK_BYTES` bytes and :data:`MAX_TRACK_ROWS` samples, in a
-regular file.  Every problem is reported with the file, line and column.
+In: UTF-8 text (a byte-order mark allowed) of columns ``[t] x y z [qx qy qz qw]`` (metres, the
+hand's quaternion, its z axis the approach); ``t`` only when a header row names it; ``#``
+comments.  Out: a :class:`TrackFile`, or a :class:`~imfurn.errors.FormatError` naming the file,
+line and column.  At most :data:`MAX_TRACK_BYTES` bytes and :data:`MAX_TRACK_ROWS` samples.
 """
 
 from __future__ import annotations
@@ -64,6 +62,40 @@ def read_track(path: str | Path) -> TrackFile:
 
 def parse_track(text: str, *, source: str = "<text>") -> TrackFile:
     """Parse the text of a hand-track file."""
+    rows = _split_rows(text, source)
+    header: list[str] | None = None
+    if not _is_number(rows[0][1][0]):
+        header = [h.lower() for h in rows[0][1]]
+        rows = rows[1:]
+        if not rows:
+            raise FormatError("the file holds a header but no samples", source=source)
+    if len(rows) > MAX_TRACK_ROWS:
+        raise _too_many(source)
+    ncol = len(rows[0][1])
+    has_time = header is not None and header[0] in ("t", "time")
+    body = ncol - int(has_time)
+    if body not in (3, 7):
+        raise FormatError(
+            f"expected 3 (x y z) or 7 (x y z qx qy qz qw) columns"
+            f"{' after the time column' if has_time else ''}, got {ncol}",
+            source=source,
+            field="columns",
+        )
+    if header is not None:
+        _check_header(header, has_time, body, source)
+    data = _numbers(rows, ncol, has_time, body, source)
+    times = data[:, 0] if has_time else None
+    cols = data[:, 1:] if has_time else data
+    return TrackFile(
+        positions=cols[:, :3].copy(),
+        times=None if times is None else times.copy(),
+        orientations=cols[:, 3:7].copy() if body == 7 else None,
+        source=source,
+    )
+
+
+def _split_rows(text: str, source: str) -> list[tuple[int, list[str]]]:
+    """``(line number, fields)`` of every row that is not blank or a comment (at least one)."""
     text = text.removeprefix("\ufeff")
     rows: list[tuple[int, list[str]]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -88,33 +120,24 @@ def parse_track(text: str, *, source: str = "<text>") -> TrackFile:
         rows.append((lineno, [f.strip() for f in fields]))
     if not rows:
         raise FormatError("the file holds no samples", source=source)
-    header: list[str] | None = None
-    if not _is_number(rows[0][1][0]):
-        header = [h.lower() for h in rows[0][1]]
-        rows = rows[1:]
-        if not rows:
-            raise FormatError("the file holds a header but no samples", source=source)
-    if len(rows) > MAX_TRACK_ROWS:
-        raise _too_many(source)
-    ncol = len(rows[0][1])
-    has_time = header is not None and header[0] in ("t", "time")
-    body = ncol - int(has_time)
-    if body not in (3, 7):
+    return rows
+
+
+def _check_header(header: list[str], has_time: bool, body: int, source: str) -> None:
+    want = _column_names(has_time, body)
+    names = tuple("t" if h == "time" else h for h in header)
+    if names != want:
         raise FormatError(
-            f"expected 3 (x y z) or 7 (x y z qx qy qz qw) columns"
-            f"{' after the time column' if has_time else ''}, got {ncol}",
+            f"header {' '.join(header)!r} does not name the columns {' '.join(want)!r}",
             source=source,
-            field="columns",
+            field="header",
         )
-    if header is not None:
-        want = (("t",) if has_time else ()) + (POSITION if body == 3 else POSE)
-        names = tuple("t" if h == "time" else h for h in header)
-        if names != want:
-            raise FormatError(
-                f"header {' '.join(header)!r} does not name the columns {' '.join(want)!r}",
-                source=source,
-                field="header",
-            )
+
+
+def _numbers(
+    rows: list[tuple[int, list[str]]], ncol: int, has_time: bool, body: int, source: str
+) -> np.ndarray:
+    """(N, ncol) finite numbers of the data rows."""
     data = np.empty((len(rows), ncol))
     for i, (lineno, fields) in enumerate(rows):
         if len(fields) != ncol:
@@ -141,14 +164,7 @@ def parse_track(text: str, *, source: str = "<text>") -> TrackFile:
                     field=_column_name(j, has_time, body),
                     index=i,
                 )
-    times = data[:, 0] if has_time else None
-    cols = data[:, 1:] if has_time else data
-    return TrackFile(
-        positions=cols[:, :3].copy(),
-        times=None if times is None else times.copy(),
-        orientations=cols[:, 3:7].copy() if body == 7 else None,
-        source=source,
-    )
+    return data
 
 
 def write_track(
@@ -185,6 +201,9 @@ def _is_number(s: str) -> bool:
     return True
 
 
+def _column_names(has_time: bool, body: int) -> tuple[str, ...]:
+    return (("t",) if has_time else ()) + (POSITION if body == 3 else POSE)
+
+
 def _column_name(j: int, has_time: bool, body: int) -> str:
-    names = (("t",) if has_time else ()) + (POSITION if body == 3 else POSE)
-    return names[j]
+    return _column_names(has_time, body)[j]

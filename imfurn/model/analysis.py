@@ -1,21 +1,22 @@
-"""From a hand track to an articulation: validation, segmentation, kind fits and selection.
+"""From a hand track to an articulation: validation, segmentation, every kind's fit, selection.
 
-:func:`fit_track` is the public entry point for hand tracks from any source (a teaching
-session's forward kinematics, motion capture, visual tracking).  Positions are in one frame of the
-caller's choice, in metres; ``up`` is the gravity-up direction in that frame.
+In: hand positions ``(N, 3)`` in metres in one frame of the caller's choice (the track frame),
+optionally times, hand orientations and the gripper opening, and ``up`` in that frame.  Out: the
+selected :class:`~imfurn.models.Articulation` in the track frame (:func:`fit_track`), or the
+whole :class:`TrackAnalysis` (:func:`analyse_track`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TypeVar
 
 import numpy as np
 
-from imfurn.errors import InputError, NoKindFits, PluginError
-from imfurn.geometry import horizontal_unit, local_noise, quat_to_matrix
-from imfurn.limits import MAX_COORDINATE, MAX_TIME
+from imfurn._types import Vec3
+from imfurn.errors import NoKindFits, PluginError
+from imfurn.geometry import horizontal_unit, local_noise
+from imfurn.model.inputs import MAX_SAMPLES, TrackInput, check_track_input, read_only
 from imfurn.model.segmentation import (
     handle_from_constraint,
     handle_from_gripper,
@@ -43,6 +44,17 @@ from imfurn.plugin.scoring import (
     turn_sigma,
 )
 
+__all__ = [
+    "APPROACH_CONFIDENCE",
+    "APPROACH_SIGMA_DEG",
+    "MAX_SAMPLES",
+    "MAX_SEGMENTATION_NOISE",
+    "TURN_SAMPLES",
+    "TrackAnalysis",
+    "analyse_track",
+    "fit_track",
+]
+
 #: Cap (m) on the noise behind the inlier threshold: a hand on a handle stays this close to the
 #: constraint, however much free motion or outliers inflate the local estimate.
 MAX_SEGMENTATION_NOISE = 0.008
@@ -53,10 +65,6 @@ APPROACH_CONFIDENCE = {"given": 1.0, "orientations": 0.8, "approach phase": 0.4}
 #: knows the furniture's pose; a gripper closed on a handle sits square to the board within a
 #: degree or two; the direction of the insertion is a person's.
 APPROACH_SIGMA_DEG = {"given": 1.0, "orientations": 1.5, "approach phase": 5.0}
-#: Most samples in one track (a 100 Hz record of a quarter of an hour).
-MAX_SAMPLES = 100_000
-
-_A = TypeVar("_A", np.ndarray, None)
 
 
 @dataclass(frozen=True)
@@ -132,115 +140,36 @@ def analyse_track(
 ) -> TrackAnalysis:
     """Like :func:`fit_track`, returning the full :class:`TrackAnalysis`."""
     reg = registry or default_registry()
-    P = _positions(positions, source)
-    n = len(P)
-    T = None if times is None else _times(times, n, source)
-    R = None if orientations is None else _orientations(orientations, n, source)
-    g = None if gripper is None else _series(gripper, n, source, "gripper", MAX_COORDINATE)
-    u = _direction(up, source, "up")
-    a = None if approach is None else _direction(approach, source, "approach")
-    if a is not None:
-        a = a - (a @ u) * u
-        if np.linalg.norm(a) < 1e-6:
-            raise InputError("must not be parallel to 'up'", source=source, field="approach")
-        a = a / np.linalg.norm(a)
-    if n < MIN_HANDLE_SAMPLES:
-        raise InputError(
-            f"needs at least {MIN_HANDLE_SAMPLES} samples (a handling phase), got {n}",
-            source=source,
-            field="positions",
-        )
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise InputError(
-            f"expected a non-negative integer, got {seed!r:.40}", source=source, field="seed"
-        )
-    if kind is not None and not isinstance(kind, str):
-        raise InputError(
-            f"expected a kind's name, got {type(kind).__name__}", source=source, field="kind"
-        )
-    # plugins get read-only views: one kind's plugin cannot change another's input
-    P, u = _read_only(P), _read_only(u)
-    T, R, g, a = _read_only(T), _read_only(R), _read_only(g), _read_only(a)
+    track_input = check_track_input(
+        positions,
+        times=times,
+        orientations=orientations,
+        gripper=gripper,
+        up=up,
+        approach=approach,
+        seed=seed,
+        kind=kind,
+        source=source,
+    )
+    fitter = _TrackFitter(reg, _kinds_to_fit(reg, kind), track_input, seed, forced=kind is not None)
+    found = fitter.attempt(*fitter.handling_span())
+    phases = phases_from_handle(track_input.positions, found.start, found.stop)
+    final = fitter.with_grip_approach(found)
+    best = select(final.scored, final.failed)
+    return TrackAnalysis(
+        best.articulation, final.scored, phases, final.approach_source, final.track, final.failed
+    )
+
+
+def _kinds_to_fit(reg: KindRegistry, kind: str | None) -> list[str]:
+    """``[kind]``, or every registered kind; UnknownKind (listing the known ones) for a kind no
+    plugin declares, NoKindFits when none is registered."""
     kinds = [kind] if kind is not None else list(reg.kinds())
-    forced = kind is not None
     for k in kinds:
         reg.owner(k)  # UnknownKind with the known ones listed
     if not kinds:
         raise NoKindFits("no furniture kind is registered: install a kind plugin")
-    rng = np.random.default_rng(seed)
-
-    trim_fraction = 0.2 if returns_to_start(P) else 0.1
-    attempts: dict[tuple[int, int], _Attempt] = {}
-
-    def attempt(s0: int, e0: int) -> _Attempt:
-        """The final fit of a handling phase ``[s0, e0)``: every kind with the approach as found
-        for it and the hand's turning; then stray samples at its ends (the last of the
-        insertion, the first of the release) that the best fit calls outliers are dropped and
-        it is fitted once more."""
-        if (s0, e0) in attempts:
-            return attempts[(s0, e0)]
-        s, e = (s0, e0) if e0 - s0 >= 3 else (0, n)
-
-        def fit(s: int, e: int) -> _Attempt:
-            av, src = _approach(a, R, P, s, u)
-            scored, track, failed = _fit_span(
-                reg, kinds, P, s, e, u, av, src, seed, times=T, orientations=R, forced=forced
-            )
-            return _Attempt(scored, track, s, e, src, failed)
-
-        found = fit(s, e)
-        a0, b0 = trim_ends(found.scored[0].inliers, trim_fraction)
-        # trimming must not leave too short a handling phase to be judged
-        if (a0, b0) != (0, e - s) and b0 - a0 >= max(4, MIN_HANDLE_SAMPLES):
-            found = fit(s + a0, s + b0)
-        attempts[(s0, e0)] = found
-        return found
-
-    # -- handling phase
-    span = handle_from_gripper(g) if g is not None else None
-    if span is None:
-        # free motion inflates the local noise estimate; a hand on a handle stays closer
-        seg_noise = min(local_noise(P), MAX_SEGMENTATION_NOISE)
-        whole = Track(P, u, inlier_threshold(seg_noise), seg_noise, rng)
-
-        def candidates(_: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-            out = []
-            for k in kinds:
-                f = _fit(reg, k, whole)[0]
-                if f is not None:
-                    out.append((f.residuals < whole.threshold, f.q * f.scale))
-            return out
-
-        def plausible(a0: int, b0: int) -> bool:
-            return any(sf.reason is None for sf in attempt(a0, b0).scored)
-
-        span = handle_from_constraint(P, candidates, plausible, noise=seg_noise)
-    final = attempt(*span)
-    scored, track, a_src, failed = final.scored, final.track, final.approach_source, final.failed
-    phases = phases_from_handle(P, final.start, final.stop)
-    best = select(scored, failed)
-    if a_src == "orientations":
-        # the approach from the grip over the whole handling phase (the hand's rotations
-        # carried back to the closed board by the selected kind's motion), not from the first
-        # samples alone: a better normal for the kinds' priors and the furniture frame
-        v = _grip_approach(reg, best, track)
-        if v is not None and track.approach is not None and v @ track.approach < 1.0 - 1e-10:
-            scored, track, failed = _fit_span(
-                reg,
-                kinds,
-                P,
-                final.start,
-                final.stop,
-                u,
-                _read_only(v),
-                a_src,
-                seed,
-                times=T,
-                orientations=R,
-                forced=forced,
-            )
-            best = select(scored, failed)
-    return TrackAnalysis(best.articulation, scored, phases, a_src, track, failed)
+    return kinds
 
 
 @dataclass(frozen=True)
@@ -255,31 +184,127 @@ class _Attempt:
     failed: dict[str, str]
 
 
-def _fit_span(
-    reg: KindRegistry,
-    kinds: list[str],
-    P: np.ndarray,
+class _TrackFitter:
+    """Every kind's fit to candidate handling phases of one validated track, each phase fitted
+    once (the segmentation asks about the same phase more than once)."""
+
+    def __init__(
+        self,
+        reg: KindRegistry,
+        kinds: list[str],
+        track_input: TrackInput,
+        seed: int,
+        *,
+        forced: bool,
+    ) -> None:
+        self.reg = reg
+        self.kinds = kinds
+        self.input = track_input
+        self.seed = seed
+        self.forced = forced
+        self.trim_fraction = 0.2 if returns_to_start(track_input.positions) else 0.1
+        self._attempts: dict[tuple[int, int], _Attempt] = {}
+
+    def fit_span(
+        self, start: int, stop: int, approach: Vec3 | None, approach_source: str
+    ) -> _Attempt:
+        """Every kind fitted to the samples ``[start, stop)`` with the given approach: all the
+        scored fits, plausible ones first and each group best first, the :class:`Track` they
+        were fitted to, and the kinds whose plugin failed (kind → why; they are left out of the
+        scores, so they change no other kind's)."""
+        track = _span_track(self.input, start, stop, approach, approach_source, self.seed)
+        fits: dict[str, KindFit] = {}
+        failed: dict[str, str] = {}
+        for k in self.kinds:
+            f, why = _fit(self.reg, k, track)
+            if f is not None:
+                fits[k] = f
+            else:
+                failed[k] = why or "no fit"
+        scored = _score_fits(self.reg, fits, failed, track, self.forced)
+        return _Attempt(scored, track, start, stop, approach_source, failed)
+
+    def _fit(self, start: int, stop: int) -> _Attempt:
+        """:meth:`fit_span` with the approach as found for the phase starting at ``start``."""
+        approach, approach_source = _approach(self.input, start)
+        return self.fit_span(start, stop, approach, approach_source)
+
+    def attempt(self, s0: int, e0: int) -> _Attempt:
+        """The final fit of a handling phase ``[s0, e0)``: every kind with the approach as found
+        for it and the hand's turning; then stray samples at its ends (the last of the
+        insertion, the first of the release) that the best fit calls outliers are dropped and
+        it is fitted once more."""
+        if (s0, e0) in self._attempts:
+            return self._attempts[(s0, e0)]
+        s, e = (s0, e0) if e0 - s0 >= 3 else (0, self.input.n)
+        found = self._fit(s, e)
+        a0, b0 = trim_ends(found.scored[0].inliers, self.trim_fraction)
+        # trimming must not leave too short a handling phase to be judged
+        if (a0, b0) != (0, e - s) and b0 - a0 >= max(4, MIN_HANDLE_SAMPLES):
+            found = self._fit(s + a0, s + b0)
+        self._attempts[(s0, e0)] = found
+        return found
+
+    def handling_span(self) -> tuple[int, int]:
+        """The handling phase ``[start, stop)``: the gripper's closed run when recorded, else
+        the longest stretch some kind's constraint explains
+        (:func:`~imfurn.model.segmentation.handle_from_constraint`)."""
+        inp = self.input
+        span = handle_from_gripper(inp.gripper) if inp.gripper is not None else None
+        if span is not None:
+            return span
+        # free motion inflates the local noise estimate; a hand on a handle stays closer
+        seg_noise = min(local_noise(inp.positions), MAX_SEGMENTATION_NOISE)
+        whole = Track(
+            inp.positions, inp.up, inlier_threshold(seg_noise), seg_noise,
+            np.random.default_rng(self.seed),
+        )
+
+        def candidates(_: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+            out = []
+            for k in self.kinds:
+                f = _fit(self.reg, k, whole)[0]
+                if f is not None:
+                    out.append((f.residuals < whole.threshold, f.q * f.scale))
+            return out
+
+        def plausible(a0: int, b0: int) -> bool:
+            return any(sf.reason is None for sf in self.attempt(a0, b0).scored)
+
+        return handle_from_constraint(inp.positions, candidates, plausible, noise=seg_noise)
+
+    def with_grip_approach(self, found: _Attempt) -> _Attempt:
+        """``found`` refitted with the approach from the grip over the whole handling phase
+        (the hand's rotations carried back to the closed board by the selected kind's motion)
+        when the approach came from the orientations: a better normal for the kinds' priors and
+        the furniture frame than the first samples alone."""
+        if found.approach_source != "orientations":
+            return found
+        best = select(found.scored, found.failed)
+        v = _grip_approach(self.reg, best, found.track)
+        track_approach = found.track.approach
+        if v is None or track_approach is None or v @ track_approach >= 1.0 - 1e-10:
+            return found
+        return self.fit_span(found.start, found.stop, read_only(v), found.approach_source)
+
+
+def _span_track(
+    track_input: TrackInput,
     s: int,
     e: int,
-    up: np.ndarray,
-    approach: np.ndarray | None,
+    approach: Vec3 | None,
     approach_source: str,
     seed: int,
-    *,
-    times: np.ndarray | None = None,
-    orientations: np.ndarray | None = None,
-    forced: bool = False,
-) -> tuple[list[ScoredFit], Track, dict[str, str]]:
-    """Fit every kind to ``P[s:e]``: all the scored fits, plausible ones first and each group
-    best first, the :class:`Track` they were fitted to, and the kinds whose plugin failed
-    (kind → why; they are left out of the scores, so they change no other kind's)."""
-    Ph = P[s:e]
-    nz = min(local_noise(Ph), MAX_SEGMENTATION_NOISE)
-    track = Track(
-        positions=Ph,
-        up=up,
-        threshold=inlier_threshold(nz),
-        noise=nz,
+) -> Track:
+    """The :class:`Track` of the samples ``[s, e)`` that the plugins fit."""
+    positions = track_input.positions[s:e]
+    noise = min(local_noise(positions), MAX_SEGMENTATION_NOISE)
+    times, orientations = track_input.times, track_input.orientations
+    return Track(
+        positions=positions,
+        up=track_input.up,
+        threshold=inlier_threshold(noise),
+        noise=noise,
         rng=np.random.default_rng(seed),
         times=None if times is None else times[s:e],
         orientations=None if orientations is None else orientations[s:e],
@@ -287,21 +312,25 @@ def _fit_span(
         approach_confidence=APPROACH_CONFIDENCE.get(approach_source, 0.0),
         approach_sigma_deg=APPROACH_SIGMA_DEG.get(approach_source),
     )
-    fits: dict[str, KindFit] = {}
-    failed: dict[str, str] = {}
-    for k in kinds:
-        f, why = _fit(reg, k, track)
-        if f is not None:
-            fits[k] = f
-        else:
-            failed[k] = why or "no fit"
+
+
+def _score_fits(
+    reg: KindRegistry,
+    fits: dict[str, KindFit],
+    failed: dict[str, str],
+    track: Track,
+    forced: bool,
+) -> list[ScoredFit]:
+    """The scored fits, plausible ones first and each group best first.  A kind without a
+    usable board motion cannot be scored on the hand's turning: it joins ``failed`` (updated
+    in place) and the others are scored without it."""
     infos = reg.kinds()
     while True:
         if not fits:
             raise NoKindFits(
                 "no kind plugin produced a fit (see `imfurn plugins`)", list(failed.items())
             )
-        sigma = shared_sigma(list(fits.values()), nz)
+        sigma = shared_sigma(list(fits.values()), track.noise)
         indep = effective_fraction(list(fits.values()))
         turn = [0.0] * len(fits)
         if track.orientations is None:
@@ -310,7 +339,6 @@ def _fit_span(
         turn, broken = _turn_log_likelihoods(reg, plain, fits, track, indep)
         if not broken:
             break
-        # a kind without a usable board motion cannot be scored: score the others without it
         failed.update(broken)
         fits = {k: f for k, f in fits.items() if k not in broken}
     scored = [
@@ -320,7 +348,7 @@ def _fit_span(
         for (k, f), t in zip(fits.items(), turn, strict=True)
     ]
     scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
-    return scored, track, failed
+    return scored
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -411,174 +439,20 @@ def _fit(reg: KindRegistry, kind: str, track: Track) -> tuple[KindFit | None, st
     )
 
 
-def _read_only(x: _A) -> _A:
-    """A read-only view of ``x`` (the caller's array stays writable)."""
-    if x is None:
-        return None
-    v = x.view()
-    v.flags.writeable = False
-    return v
-
-
-def _approach(
-    given: np.ndarray | None,
-    R: np.ndarray | None,
-    P: np.ndarray,
-    start: int,
-    up: np.ndarray,
-) -> tuple[np.ndarray | None, str]:
-    """The approach direction (unit, horizontal) and where it came from.
-
-    Given by the caller; else the hand's z axis at the grasp (orientations); else the
-    insertion (:func:`~imfurn.model.segmentation.insertion_direction`).
-    """
-
-    if given is not None:
-        return given, "given"
-    if R is not None:
-        k = min(start + 3, len(R))
-        v = horizontal_unit(R[start:k, :, 2].mean(axis=0), up, 0.3)
+def _approach(track_input: TrackInput, start: int) -> tuple[Vec3 | None, str]:
+    """The approach direction (unit, horizontal) for a handling phase from ``start``, and where
+    it came from: given by the caller; else the hand's z axis at the grasp (orientations); else
+    the insertion (:func:`~imfurn.model.segmentation.insertion_direction`)."""
+    if track_input.approach is not None:
+        return track_input.approach, "given"
+    orientations, up = track_input.orientations, track_input.up
+    if orientations is not None:
+        k = min(start + 3, len(orientations))
+        v = horizontal_unit(orientations[start:k, :, 2].mean(axis=0), up, 0.3)
         if v is not None:
             return v, "orientations"
     if start > 0:
-        v = insertion_direction(P, start, up)
+        v = insertion_direction(track_input.positions, start, up)
         if v is not None:
             return v, "approach phase"
     return None, "unknown"
-
-
-def _array(value: object, source: str, field: str) -> np.ndarray:
-    if np.iscomplexobj(value):
-        raise InputError("not numeric: complex numbers", source=source, field=field)
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except OverflowError:  # a Python integer beyond the float range
-        raise InputError(
-            "a number beyond the floating-point range (±1.8e308)",
-            source=source,
-            field=field,
-            index=_overflow_index(value),
-        ) from None
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"not numeric: {exc}", source=source, field=field) from None
-    return arr
-
-
-def _overflow_index(value: object) -> int | None:
-    """The first sample of ``value`` that does not fit a float, if it can be told."""
-    try:
-        rows = list(value)  # type: ignore[call-overload]
-    except TypeError:
-        return None
-    for i, row in enumerate(rows):
-        try:
-            np.asarray(row, dtype=np.float64)
-        except OverflowError:
-            return i
-        except (TypeError, ValueError):
-            return None
-    return None
-
-
-def _check_bound(arr: np.ndarray, bound: float, source: str, field: str, unit: str) -> None:
-    """InputError naming the first sample of ``arr`` (finite) with a value beyond ``bound``."""
-    big = np.abs(arr) > bound
-    if big.any():
-        if arr.ndim > 1:
-            big = big.any(axis=tuple(range(1, arr.ndim)))
-        raise InputError(
-            f"value beyond ±{bound:g}{unit}",
-            source=source,
-            field=field,
-            index=int(np.flatnonzero(big)[0]),
-        )
-
-
-def _first_bad(arr: np.ndarray) -> int:
-    bad = ~np.isfinite(arr)
-    if arr.ndim > 1:
-        bad = bad.any(axis=tuple(range(1, arr.ndim)))
-    return int(np.flatnonzero(bad)[0])
-
-
-def _positions(value: object, source: str) -> np.ndarray:
-    P = _array(value, source, "positions")
-    if P.ndim != 2 or P.shape[1] != 3:
-        raise InputError(
-            f"expected an (N, 3) array of x, y, z, got shape {P.shape}",
-            source=source,
-            field="positions",
-        )
-    if len(P) > MAX_SAMPLES:
-        raise InputError(
-            f"{len(P)} samples, more than the {MAX_SAMPLES} allowed",
-            source=source,
-            field="positions",
-        )
-    if not np.all(np.isfinite(P)):
-        raise InputError(
-            "position is NaN or infinite", source=source, field="positions", index=_first_bad(P)
-        )
-    _check_bound(P, MAX_COORDINATE, source, "positions", " m")
-    distinct = len(np.unique(np.round(P, 6), axis=0))
-    if distinct < 3:
-        raise InputError(
-            f"needs at least 3 distinct points, got {distinct}", source=source, field="positions"
-        )
-    return P
-
-
-def _series(value: object, n: int, source: str, field: str, bound: float) -> np.ndarray:
-    a = _array(value, source, field)
-    if a.shape != (n,):
-        raise InputError(f"expected {n} values, got shape {a.shape}", source=source, field=field)
-    if not np.all(np.isfinite(a)):
-        raise InputError("NaN or infinite", source=source, field=field, index=_first_bad(a))
-    _check_bound(a, bound, source, field, " s" if field == "t" else " m")
-    return a
-
-
-def _times(value: object, n: int, source: str) -> np.ndarray:
-    t = _series(value, n, source, "t", MAX_TIME)
-    d = np.diff(t)
-    if np.any(d <= 0):
-        i = int(np.flatnonzero(d <= 0)[0]) + 1
-        raise InputError(
-            f"time does not increase ({t[i]} after {t[i - 1]})", source=source, field="t", index=i
-        )
-    return t
-
-
-def _orientations(value: object, n: int, source: str) -> np.ndarray:
-    q = _array(value, source, "orientations")
-    if q.shape != (n, 4):
-        raise InputError(
-            f"expected ({n}, 4) quaternions qx qy qz qw, got shape {q.shape}",
-            source=source,
-            field="orientations",
-        )
-    if not np.all(np.isfinite(q)):
-        raise InputError(
-            "NaN or infinite", source=source, field="orientations", index=_first_bad(q)
-        )
-    _check_bound(q, MAX_COORDINATE, source, "orientations", "")
-    norms = np.linalg.norm(q, axis=1)
-    if np.any(norms < 1e-6):
-        raise InputError(
-            "zero quaternion",
-            source=source,
-            field="orientations",
-            index=int(np.flatnonzero(norms < 1e-6)[0]),
-        )
-    return quat_to_matrix(q)
-
-
-def _direction(value: Sequence[float], source: str, field: str) -> np.ndarray:
-    v = _array(value, source, field)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError("expected a non-zero 3-vector", source=source, field=field)
-    if np.abs(v).max() > 1e150:  # the norm of a huge vector would overflow
-        v = v / np.abs(v).max()
-    if np.linalg.norm(v) < 1e-9:
-        raise InputError("expected a non-zero 3-vector", source=source, field=field)
-    return v / np.linalg.norm(v)

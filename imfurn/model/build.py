@@ -1,23 +1,23 @@
-"""From a teaching session to an IM-model (section III of the paper).
+"""From a teaching session to an IM-model (paper section III).
 
-Pipeline: the recorded joint angles and odometry give the hand trajectory by forward kinematics
-(``T_odom_hand = T_odom_base(x, y, φ) · T_base_hand(θ)``); the trajectory is segmented and
-fitted (:func:`imfurn.model.analysis.analyse_track`, with the gripper signal and the hand's
-orientation); the result is expressed in the **furniture frame** — origin at the grasp point with
-the furniture closed, z up, x the board's outward normal (opposite to the approach), y = z × x —
-so the model does not depend on where the robot stood while it was taught.
+In: a :class:`~imfurn.io.session.TeachSession` (joint angles, odometry, gripper, images, scan).
+Out: an :class:`~imfurn.models.IMModel` in the furniture frame (articulation, grasp, instructed
+trajectory, front board), with ``T_teach_furniture`` the furniture's pose in the teach frame.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydantic import ValidationError
 
 from imfurn import __version__
-from imfurn.errors import NoKindFits
-from imfurn.geometry import invert, make_pose, matrix_to_quat, unit
+from imfurn._files import read_model_file
+from imfurn._types import Points3, Pose, Vec3
+from imfurn.errors import InputError, NoKindFits
+from imfurn.geometry import invert, make_pose, matrix_to_quat, unit, wrap_angle
 from imfurn.model.analysis import TrackAnalysis, analyse_track
 from imfurn.models import Grasp, HandTrajectory, IMModel
 from imfurn.plugin.registry import KindRegistry, default_registry
@@ -29,8 +29,8 @@ UP = np.array([0.0, 0.0, 1.0])
 
 
 def hand_trajectory(session: TeachSession) -> HandTrajectory:
-    """Hand poses ``T_odom_hand`` at every sample, by forward kinematics and the recorded
-    odometry; frame ``odom`` (the odometry frame, floor at z = 0)."""
+    """Hand poses ``T_teach_hand`` at every sample, by forward kinematics on the recorded
+    odometry, in the teach frame (floor at z = 0; named ``"odom"`` in ``frame``, as before)."""
     robot = session.manipulator()
     Q = session.configurations()
     poses = np.array([robot.hand_pose(q) for q in Q])
@@ -39,7 +39,7 @@ def hand_trajectory(session: TeachSession) -> HandTrajectory:
     )
 
 
-def furniture_frame(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarray:
+def furniture_frame(analysis: TrackAnalysis, positions: Points3) -> Pose:
     """``T_track_furniture``: origin at the grasp point with the furniture closed (the hand at
     the first handling sample, placed on the fitted curve), x = −approach (horizontal), z = up."""
     art = analysis.articulation
@@ -61,7 +61,7 @@ def furniture_frame(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarra
     return make_pose(R, grasp)
 
 
-def _closed_direction(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndarray | None:
+def _closed_direction(analysis: TrackAnalysis, positions: Points3) -> Vec3 | None:
     """For a revolute fit: the unit direction from the hinge to the grasp with the furniture
     closed, from every inlier of the handling phase carried back by its own fitted joint
     coordinate (a circular median), rather than from the first samples alone; None without
@@ -78,8 +78,7 @@ def _closed_direction(analysis: TrackAnalysis, positions: np.ndarray) -> np.ndar
     ref = unit(rel[0])
     ortho = np.cross(axis, ref)
     back = np.arctan2(rel @ ortho, rel @ ref) - best.q[idx]  # each sample's angle at q = 0
-    back = np.angle(np.exp(1j * back))
-    phi = float(np.median(back))
+    phi = float(np.median(wrap_angle(back)))
     return np.cos(phi) * ref + np.sin(phi) * ortho
 
 
@@ -96,10 +95,10 @@ def build_model(
     :func:`imfurn.perception.front_board` from the two images and the scan."""
     reg = registry or default_registry()
     traj = hand_trajectory(session)
-    P = traj.positions
+    positions = traj.positions
     quats = matrix_to_quat(traj.poses[:, :3, :3])
     analysis = analyse_track(
-        P,
+        positions,
         times=traj.times,
         orientations=quats,
         gripper=traj.gripper,
@@ -108,17 +107,17 @@ def build_model(
         registry=reg,
         source=source,
     )
-    T_odom_f = furniture_frame(analysis, P)
-    T_f_odom = invert(T_odom_f)
-    art = analysis.articulation.transformed(T_f_odom, "furniture")
+    T_teach_furniture = furniture_frame(analysis, positions)
+    T_furniture_teach = invert(T_teach_furniture)
+    art = analysis.articulation.transformed(T_furniture_teach, "furniture")
     s = analysis.phases.handle[0]
-    T_f_hand = T_f_odom @ traj.poses[s]
-    grasp = Grasp(T_furniture_hand=T_f_hand, approach=np.array([-1.0, 0.0, 0.0]))
+    T_furniture_hand = T_furniture_teach @ traj.poses[s]
+    grasp = Grasp(T_furniture_hand=T_furniture_hand, approach=np.array([-1.0, 0.0, 0.0]))
     a, b = analysis.phases.insert[0], analysis.phases.release[1]
     instructed = HandTrajectory(
         frame="furniture",
         times=traj.times[a:b],
-        poses=np.einsum("ij,njk->nik", T_f_odom, traj.poses[a:b]),
+        poses=np.einsum("ij,njk->nik", T_furniture_teach, traj.poses[a:b]),
         gripper=None if traj.gripper is None else traj.gripper[a:b],
     )
     provenance: dict[str, Any] = {
@@ -138,7 +137,7 @@ def build_model(
             articulation=art,
             grasp=grasp,
             trajectory=instructed,
-            T_teach_furniture=T_odom_f,
+            T_teach_furniture=T_teach_furniture,
             provenance=provenance,
         )
     except ValidationError as exc:  # an absurd fit (a forced kind that does not fit)
@@ -151,3 +150,21 @@ def build_model(
 
         model.board = front_board(session, model, registry=reg)
     return model
+
+
+def model_from_path(
+    path: str | Path, session_path: str | Path | None = None
+) -> tuple[IMModel, TeachSession | None]:
+    """The IM-model at ``path`` — a model JSON file, or a session bundle folder whose model is
+    built (board included) — and the session whose images go with it: the one at
+    ``session_path``, else the bundle, else None."""
+    from imfurn.io.session import MANIFEST, TeachSession
+
+    path = Path(path)
+    session = TeachSession.load(session_path) if session_path else None
+    if path.is_dir() and (path / MANIFEST).exists():
+        session = session or TeachSession.load(path)
+        return build_model(session, source=str(path)), session
+    if not path.is_file():
+        raise InputError("no such model file or session folder", source=str(path))
+    return read_model_file(IMModel, path, "IM-model"), session

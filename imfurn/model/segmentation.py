@@ -1,17 +1,8 @@
-"""Segmentation of a hand track into the five phases of Fig. 5 of the paper.
+"""Segmentation of a hand track into the five phases of the paper's Fig. 5.
 
-(1) approach, (2) insert into the knob, (3) handle, (4) release, (5) return.  Only (2)–(4)
-enter the IM-model and only (3) feeds the articulation fit.
-
-Cues, strongest first:
-
-* the gripper: closed on the knob during handling (when it was recorded);
-* the kinematic constraint: during handling the hand obeys some kind's primitive — the longest
-  stretch of the track that a registered kind's robust fit explains, moving one way;
-* pauses: a person stops to grasp and to let go; insert and release are the short, slow moves
-  next to the handling phase, within :data:`CONTACT_RADIUS` of where it starts and ends.
-
-Positions are (N, 3) in one frame (metres).
+In: hand positions (N, 3) in the track frame (metres), optionally the gripper opening.  Out: the
+handling phase ``[start, stop)`` and the :class:`~imfurn.models.Phases` around it (approach,
+insert, handle, release, return); only insert..release enter the IM-model.
 """
 
 from __future__ import annotations

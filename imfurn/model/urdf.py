@@ -1,17 +1,8 @@
 """Export an IM-model's furniture as URDF: a carcass, a board link and one joint.
 
-The joint is read off the kind's own board motion ``D(q)`` (the plugin's ``board_motion``
-hook), not off the kind's name, so a third-party kind exports as the built-in ones do: a motion
-that is a pure translation along a fixed axis becomes a prismatic joint, a rotation about a
-fixed line a revolute joint, and anything else (a motion no single URDF joint can make) is
-refused.  The result is checked: the exported joint must reproduce ``D(q)`` over the taught
-range within 0.1 mm / 0.01°.
-
-Frames: the URDF's root link ``furniture`` is the model's furniture frame (origin at the grasp
-with the furniture closed, x out of the board, z up).  The board link's frame sits on the joint
-axis; its geometry is placed so that at ``q = 0`` it is where the model says the board is.
-Sizes: the board from ``model.board`` when perception measured it, else a nominal board around
-the grasp; the carcass is a nominal box behind the board (the model does not know its depth).
+In: an :class:`~imfurn.models.IMModel` and its kind's board motion ``D(q)``.  Out: URDF text
+whose root link ``furniture`` is the model's furniture frame; the joint is read off ``D(q)``,
+not off the kind's name, and checked to reproduce it within 0.1 mm / 0.01°.
 """
 
 from __future__ import annotations
@@ -76,43 +67,15 @@ def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> U
     lo, hi = (float(v) for v in art.q_range)
     if not hi > lo:
         raise ExportError(f"the taught range {art.q_range} is empty", field="articulation.q_range")
-    qs = np.linspace(lo, hi, 9)
     q_ref = hi if abs(hi) >= abs(lo) else lo
-    D = _rigid_motion(reg, art, q_ref)
-    angle = _rotation_angle(D[:3, :3])
-    if angle < 1e-6:  # translation: the direction per unit q
-        step = D[:3, 3] / q_ref
-        joint = URDFJoint("prismatic", np.zeros(3), unit(step), lo, hi)
-        scale = float(np.linalg.norm(step))
-        if abs(scale - 1.0) > 1e-6:
-            raise ExportError(
-                f"the board moves {scale:.3f} m per unit of q; URDF prismatic joints move 1",
-                field="articulation",
-            )
-    else:  # rotation: axis from the rotation, a point on it from the fixed points of D
-        w = np.array([D[2, 1] - D[1, 2], D[0, 2] - D[2, 0], D[1, 0] - D[0, 1]])
-        axis = unit(w)
-        if abs(angle - abs(q_ref)) > 1e-6:
-            raise ExportError(
-                f"the board turns {np.degrees(angle):.2f}° at q = {q_ref:.4f}; URDF revolute "
-                "joints turn 1 rad per unit q",
-                field="articulation",
-            )
-        if q_ref < 0:
-            axis = -axis
-        # points p with D p = p: (I - R) p = t, least squares (the axis direction is free)
-        p, *_ = np.linalg.lstsq(np.eye(3) - D[:3, :3], D[:3, 3], rcond=None)
-        p = p - (p @ axis) * axis  # the point of the axis closest to the furniture origin
-        joint = URDFJoint("revolute", p, axis, lo, hi)
-    for q in qs:
-        E = invert(joint.motion(float(q))) @ _rigid_motion(reg, art, float(q))
-        if np.linalg.norm(E[:3, 3]) > _CHECK_POS or _rotation_angle(E[:3, :3]) > _CHECK_ROT:
-            raise ExportError(
-                f"the {art.kind} board's motion is not a single "
-                f"{joint.type} joint (off by {np.linalg.norm(E[:3, 3]) * 1000:.2f} mm at "
-                f"q = {q:.3f}); URDF cannot express it",
-                field="articulation",
-            )
+    D_ref = _rigid_motion(reg, art, q_ref)
+    angle = _rotation_angle(D_ref[:3, :3])
+    if angle < 1e-6:
+        joint = _prismatic_joint(D_ref, q_ref, lo, hi)
+    else:
+        joint = _revolute_joint(D_ref, angle, q_ref, lo, hi)
+    for q in np.linspace(lo, hi, 9):
+        _check_joint(joint, reg, art, float(q))
     if joint.type != art.joint_type:
         raise ExportError(
             f"the {art.kind} board's motion is a {joint.type} joint but the model says "
@@ -120,6 +83,55 @@ def joint_from_motion(model: IMModel, registry: KindRegistry | None = None) -> U
             field="articulation.joint_type",
         )
     return joint
+
+
+def _prismatic_joint(D_ref: np.ndarray, q_ref: float, lo: float, hi: float) -> URDFJoint:
+    """The translation ``D_ref`` at ``q_ref`` as a prismatic joint: the direction per unit q,
+    which must move the board 1 m per unit."""
+    step = D_ref[:3, 3] / q_ref
+    direction = unit(step)
+    scale = float(np.linalg.norm(step))
+    if abs(scale - 1.0) > 1e-6:
+        raise ExportError(
+            f"the board moves {scale:.3f} m per unit of q; URDF prismatic joints move 1",
+            field="articulation",
+        )
+    return URDFJoint("prismatic", np.zeros(3), direction, lo, hi)
+
+
+def _revolute_joint(
+    D_ref: np.ndarray, angle: float, q_ref: float, lo: float, hi: float
+) -> URDFJoint:
+    """The rotation ``D_ref`` (by ``angle``) at ``q_ref`` as a revolute joint: the axis from the
+    rotation, a point on it from the fixed points of ``D_ref``; 1 rad per unit q."""
+    R, t = D_ref[:3, :3], D_ref[:3, 3]
+    axis = unit(np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]))
+    if abs(angle - abs(q_ref)) > 1e-6:
+        raise ExportError(
+            f"the board turns {np.degrees(angle):.2f}° at q = {q_ref:.4f}; URDF revolute "
+            "joints turn 1 rad per unit q",
+            field="articulation",
+        )
+    if q_ref < 0:
+        axis = -axis
+    # points p with D p = p: (I - R) p = t, least squares (the axis direction is free)
+    p, *_ = np.linalg.lstsq(np.eye(3) - R, t, rcond=None)
+    p = p - (p @ axis) * axis  # the point of the axis closest to the furniture origin
+    return URDFJoint("revolute", p, axis, lo, hi)
+
+
+def _check_joint(joint: URDFJoint, reg: KindRegistry, art: object, q: float) -> None:
+    """ExportError unless ``joint`` makes the plugin's ``D(q)`` within 0.1 mm / 0.01°."""
+    T_joint_plugin = invert(joint.motion(q)) @ _rigid_motion(reg, art, q)
+    off = float(np.linalg.norm(T_joint_plugin[:3, 3]))
+    if off > _CHECK_POS or _rotation_angle(T_joint_plugin[:3, :3]) > _CHECK_ROT:
+        kind = getattr(art, "kind", "?")
+        raise ExportError(
+            f"the {kind} board's motion is not a single "
+            f"{joint.type} joint (off by {off * 1000:.2f} mm at "
+            f"q = {q:.3f}); URDF cannot express it",
+            field="articulation",
+        )
 
 
 def _rigid_motion(reg: KindRegistry, art: object, q: float) -> np.ndarray:

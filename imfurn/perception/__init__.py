@@ -1,9 +1,9 @@
-"""Perception: the front-board model (paper section III-C/D).
+"""Perception: the front-board model (paper section III-C/D), a teaching session in, a board out.
 
-Scan -> triangle patches (:mod:`.patches`); image -> line segments (:mod:`.segments`) ->
-quadrangles (:mod:`.quadrangles`); quadrangles cast onto the patches -> 3D rectangles
-(:mod:`.lifting`); selection by the taught motion in the after image (:mod:`.select`); the
-whole chain for a session (:func:`front_board`, :mod:`.board`).
+Scan -> triangle patches (:mod:`.patches`); before image -> segments (:mod:`.segments`) ->
+quadrangles (:mod:`.quadrangles`); quadrangles cast onto the patches -> 3D rectangles in the
+teach frame (:mod:`.lifting`); selection by the taught motion in the after image, furniture
+frame (:mod:`.select`); the whole chain for a session (:func:`front_board`, :mod:`.board`).
 """
 
 from imfurn.perception.board import appearance_patch, front_board

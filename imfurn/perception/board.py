@@ -1,37 +1,34 @@
-"""The front-board model of a teaching session (paper section III-C/D, Fig. 4 and Fig. 10).
+"""Teaching session + its articulation -> the front-board model (paper section III-C/D, Fig. 4/10).
 
-:func:`front_board` runs the whole chain on a :class:`~imfurn.io.session.TeachSession` and the
-articulation already fitted to it (:func:`imfurn.model.build.build_model`):
-
-1. scan -> triangle patches (:func:`.patches.scan_mesh`, the scan decimated along its beams to
-   about its line spacing and culled to what the before camera sees);
-2. before image -> line segments -> quadrangles (:func:`.quadrangles.detect_quadrangles`);
-3. quadrangles cast onto the patches -> 3D rectangles (:func:`.lifting.lift_quadrangles`);
-4. selection by the predicted motion in the after image, plus the grasp cue
-   (:func:`.select.select_board`);
-5. the selected board in the furniture frame, its size, an appearance patch rectified from the
-   before image, and every candidate with its scores.
-
-Nothing here names a furniture kind: the board motion comes from the kind's plugin.
+In: a :class:`~imfurn.io.session.TeachSession` (before and after images, scan, camera and scan
+poses in the teach frame) and the IM-model fitted to it (articulation and grasp in the furniture
+frame, ``T_teach_furniture``).  Out: a :class:`~imfurn.models.FrontBoardModel` in the furniture
+frame at q = 0: the selected board's corners, size, normal and appearance, every candidate with
+its scores, the per-stage CPU times, or the reason nothing qualified.  Stages: patches, quadrangles,
+lifting, selection (:mod:`.patches`, :mod:`.quadrangles`, :mod:`.lifting`, :mod:`.select`).
 """
 
 from __future__ import annotations
 
-import base64
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 
+from imfurn._types import FloatArray, Points2, Pose
+from imfurn.camera import project
 from imfurn.errors import ImfurnError, InputError
+from imfurn.geometry import transform_points
 from imfurn.models import BoardCandidate, FrontBoardModel, IMModel
-from imfurn.perception.lifting import lift_quadrangles
-from imfurn.perception.patches import scan_mesh
-from imfurn.perception.quadrangles import detect_quadrangles
+from imfurn.perception.appearance import PATCH_SIZE, appearance_patch
+from imfurn.perception.lifting import Lifted, lift_quadrangles
+from imfurn.perception.patches import decimate_beams, scan_mesh
+from imfurn.perception.quadrangles import QuadrangleResult, detect_quadrangles
 from imfurn.perception.select import (
     EDGE_CANNY,
     EdgeField,
+    Selection,
     edge_field,
     select_board,
     side_contrast,
@@ -41,7 +38,7 @@ from imfurn.plugin.registry import KindRegistry
 if TYPE_CHECKING:  # pragma: no cover
     from imfurn.io.session import TeachSession
 
-__all__ = ["QUAD_CANNY", "appearance_patch", "front_board"]
+__all__ = ["PATCH_SIZE", "QUAD_CANNY", "appearance_patch", "front_board"]
 
 #: Canny thresholds of the before image's quadrangle search.  Lower than the default of
 #: :func:`~imfurn.perception.quadrangles.quadrangles`: the scan removes what is not a board, so
@@ -51,8 +48,34 @@ MAX_QUADRANGLES = 200
 RIM_WEIGHT = 1.0  # ranking weight of the rim-on-plane fraction (scan evidence)
 QUAD_WEIGHT = 0.3  # ranking weight of the relative quadrangle score (before-image evidence)
 CONTRAST_WEIGHT = 1.0  # ranking weight of the colour contrast across the weakest side
-PATCH_SIZE = 160  # px: longer side of the appearance patch
-_SPACING_SUBSAMPLE = 4  # the scan's spacings are medians over every 4th line and beam
+
+
+class _StageTimer:
+    """CPU time (ms) of each stage since the previous one (process time: meaningful on a shared
+    machine too)."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self._t0 = time.process_time()
+
+    def tick(self, name: str) -> None:
+        t1 = time.process_time()
+        self.times[name] = round(1000.0 * (t1 - self._t0), 2)
+        self._t0 = t1
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """What the front board is made from, checked; poses in the teach frame."""
+
+    before: np.ndarray
+    after: np.ndarray
+    K: FloatArray
+    T_teach_camera_before: Pose
+    T_teach_camera_after: Pose
+    T_teach_furniture: Pose
+    T_furniture_teach: Pose
+    q: float
 
 
 def _check_image(img: object, name: str, width: int, height: int) -> np.ndarray:
@@ -67,70 +90,47 @@ def _check_image(img: object, name: str, width: int, height: int) -> np.ndarray:
     return img
 
 
-def _lengths(X: np.ndarray) -> np.ndarray:
-    """Euclidean lengths of the vectors along the last axis (``np.linalg.norm(X, axis=-1)``,
-    several times faster for 3-vectors)."""
-    return np.sqrt(np.einsum("...k,...k->...", X, X))
-
-
-def _decimated(points: np.ndarray) -> np.ndarray:
-    """An organised scan with its beams thinned to about the spacing of its lines.
-
-    The angular spacings of beams and lines are medians over every
-    :data:`_SPACING_SUBSAMPLE`-th line and beam: only their ratio, rounded, is used.
-    """
-    if points.ndim != 3 or min(points.shape[:2]) < 3:
-        return points
-    k = _SPACING_SUBSAMPLE if min(points.shape[:2]) >= 3 * _SPACING_SUBSAMPLE else 1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lines = points[::k]  # every k-th line, all its beams
-        db = _lengths(lines[:, 1:] - lines[:, :-1]) / _lengths(lines[:, 1:])
-        beams = points[:, ::k]  # every k-th beam, all lines
-        dl = _lengths(beams[1:] - beams[:-1]) / _lengths(beams[1:])
-    db, dl = db[np.isfinite(db)], dl[np.isfinite(dl)]
-    if len(db) == 0 or len(dl) == 0:
-        return points
-    sb, sl = float(np.median(db)), float(np.median(dl))
-    if sb <= 0:
-        return points
-    stride = int(max(1, np.ceil(sl / sb - 0.25)))
-    return points[:, ::stride]
-
-
-def appearance_patch(
-    image: np.ndarray, corners_px: np.ndarray, width: float, height: float, size: int = PATCH_SIZE
-) -> str | None:
-    """The board rectified from ``image``: ``corners_px`` (4, 2) TL, TR, BR, BL pixels, the
-    patch's aspect that of ``width`` x ``height``; returned as a base64 PNG (None if the corners
-    are not usable)."""
-    c = np.asarray(corners_px, dtype=np.float64)
-    if c.shape != (4, 2) or not np.all(np.isfinite(c)) or width <= 0 or height <= 0:
-        return None
-    if width >= height:
-        w, h = size, max(8, round(size * height / width))
-    else:
-        w, h = max(8, round(size * width / height)), size
-    dst = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], np.float32)
+def _inputs(session: TeachSession, model: IMModel) -> _Inputs:
+    """The checked images, camera matrix, poses and taught joint coordinate; raises
+    :class:`~imfurn.errors.InputError` for missing or wrongly sized images or captures."""
+    cam = session.camera
+    images = getattr(session, "images", {}) or {}
+    for name in ("before", "after"):
+        if name not in images:
+            raise InputError(f"the session has no {name!r} image", field=f"images.{name}")
+    before = _check_image(images["before"], "before", cam.width, cam.height)
+    after = _check_image(images["after"], "after", cam.width, cam.height)
+    q = float(model.articulation.q_range[1])
     try:
-        H = cv2.getPerspectiveTransform(c.astype(np.float32), dst)
-        patch = cv2.warpPerspective(image, H, (w, h), flags=cv2.INTER_AREA)
-        ok, buf = cv2.imencode(".png", patch)
-    except cv2.error:
+        T_teach_camera_before = session.capture_pose("before")
+        T_teach_camera_after = session.capture_pose("after")
+    except (KeyError, IndexError) as exc:
+        raise InputError(f"cannot place the cameras: {exc}", field="captures") from exc
+    T_teach_furniture = np.asarray(model.T_teach_furniture, dtype=np.float64)
+    return _Inputs(
+        before=before,
+        after=after,
+        K=cam.K,
+        T_teach_camera_before=T_teach_camera_before,
+        T_teach_camera_after=T_teach_camera_after,
+        T_teach_furniture=T_teach_furniture,
+        T_furniture_teach=np.linalg.inv(T_teach_furniture),
+        q=q,
+    )
+
+
+def _scan_points(session: TeachSession) -> FloatArray | None:
+    """The session's scan points (``(L, B, 3)`` or ``(M, 3)``), None when it holds none."""
+    pts = session.scan_points
+    if pts is None or np.asarray(pts).size == 0:
         return None
-    return base64.b64encode(buf.tobytes()).decode("ascii") if ok else None
+    pts = np.asarray(pts, dtype=np.float64)
+    if pts.shape[-1] != 3 or pts.ndim not in (2, 3):
+        raise InputError(f"scan points must be (L, B, 3) or (M, 3), got {pts.shape}", field="scan")
+    return pts
 
 
-def _project(K: np.ndarray, T_ref_camera: np.ndarray, X: np.ndarray) -> np.ndarray:
-    Ti = np.linalg.inv(T_ref_camera)
-    p = X @ Ti[:3, :3].T + Ti[:3, 3]
-    z = p[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = np.stack([K[0, 0] * p[:, 0] / z + K[0, 2], K[1, 1] * p[:, 1] / z + K[1, 2]], axis=1)
-    uv[z <= 0] = np.nan
-    return uv
-
-
-def _prior(lifted: list, quad_scores: np.ndarray, contrast: np.ndarray) -> np.ndarray:
+def _prior(lifted: list[Lifted], quad_scores: FloatArray, contrast: FloatArray) -> FloatArray:
     """Score of each lifted candidate from the earlier stages: its rim lies on its plane
     (:attr:`~.lifting.Lifted.edge_inliers`), its quadrangle's relative image score and the
     colour contrast across its weakest side (:func:`~.select.side_contrast`)."""
@@ -144,7 +144,7 @@ def _prior(lifted: list, quad_scores: np.ndarray, contrast: np.ndarray) -> np.nd
     )
 
 
-def _pix(a: np.ndarray) -> list[tuple[float, float]] | None:
+def _pix(a: Points2) -> list[tuple[float, float]] | None:
     a = np.asarray(a, dtype=np.float64)
     if not np.all(np.isfinite(a)):
         return None
@@ -157,7 +157,7 @@ def front_board(
     """The front board of the furniture taught in ``session``, in the furniture frame at q = 0.
 
     ``model`` gives the articulation (furniture frame), the grasp and ``T_teach_furniture``
-    (the furniture frame in the odometry frame, in which the session's camera and scan poses
+    (the furniture frame in the teach frame, in which the session's camera and scan poses
     are).  The taught joint coordinate ``model.articulation.q_range[1]`` predicts where the board
     is in the after image.
 
@@ -167,128 +167,143 @@ def front_board(
     says why.  Raises :class:`~imfurn.errors.InputError` for missing or wrongly sized images or a
     malformed scan.
     """
-    t0 = time.process_time()  # CPU time: meaningful on a shared machine too
-    times: dict[str, float] = {}
-
-    def tick(name: str) -> None:
-        nonlocal t0
-        t1 = time.process_time()
-        times[name] = round(1000.0 * (t1 - t0), 2)
-        t0 = t1
-
-    k = session.camera
-    K = k.K
-    images = getattr(session, "images", {}) or {}
-    for name in ("before", "after"):
-        if name not in images:
-            raise InputError(f"the session has no {name!r} image", field=f"images.{name}")
-    before = _check_image(images["before"], "before", k.width, k.height)
-    after = _check_image(images["after"], "after", k.width, k.height)
-    art = model.articulation
-    q = float(art.q_range[1])
-    base = {"q": q}
-    try:
-        T_before = session.capture_pose("before")
-        T_after = session.capture_pose("after")
-    except (KeyError, IndexError) as exc:
-        raise InputError(f"cannot place the cameras: {exc}", field="captures") from exc
-    T_odom_f = np.asarray(model.T_teach_furniture, dtype=np.float64)
-    T_f_odom = np.linalg.inv(T_odom_f)
-    pts = session.scan_points
-    if pts is None or np.asarray(pts).size == 0:
+    timer = _StageTimer()
+    inp = _inputs(session, model)
+    base = {"q": inp.q}
+    points_laser = _scan_points(session)
+    if points_laser is None:
         return FrontBoardModel(reason="the session holds no scan points", **base)
-    pts = np.asarray(pts, dtype=np.float64)
-    if pts.shape[-1] != 3 or pts.ndim not in (2, 3):
-        raise InputError(f"scan points must be (L, B, 3) or (M, 3), got {pts.shape}", field="scan")
-    mesh = scan_mesh(_decimated(pts), session.scan_pose(), view=(K, T_before, k.width, k.height))
-    tick("patches")
+    cam = session.camera
+    view = (inp.K, inp.T_teach_camera_before, cam.width, cam.height)
+    mesh = scan_mesh(decimate_beams(points_laser), session.scan_pose(), view=view)
+    timer.tick("patches")
     if len(mesh.faces) == 0:
         return FrontBoardModel(
-            reason="no scan surface in the before camera's view", timings_ms=times, **base
+            reason="no scan surface in the before camera's view", timings_ms=timer.times, **base
         )
-    quads = detect_quadrangles(before, max_candidates=MAX_QUADRANGLES, canny=QUAD_CANNY)
-    tick("quadrangles")
-    n_quads = len(quads)
-    if n_quads == 0:
-        return FrontBoardModel(reason="no quadrangle in the before image", timings_ms=times, **base)
-    lifted = lift_quadrangles(quads.corners, mesh, K, T_before)
-    tick("lifting")
+    quads = detect_quadrangles(inp.before, max_candidates=MAX_QUADRANGLES, canny=QUAD_CANNY)
+    timer.tick("quadrangles")
+    if len(quads) == 0:
+        return FrontBoardModel(
+            reason="no quadrangle in the before image", timings_ms=timer.times, **base
+        )
+    lifted = lift_quadrangles(quads.corners, mesh, inp.K, inp.T_teach_camera_before)
+    timer.tick("lifting")
     if not lifted:
         return FrontBoardModel(
             reason="no quadrangle lands on a plausible board patch of the scan",
-            n_quadrangles=n_quads,
-            timings_ms=times,
+            n_quadrangles=len(quads),
+            timings_ms=timer.times,
             **base,
         )
-    contrast = side_contrast(before, np.stack([quads.corners[lf.index] for lf in lifted]))
-    C_odom = np.stack([c.corners for c in lifted])
-    C_f = C_odom @ T_f_odom[:3, :3].T + T_f_odom[:3, 3]
+    ranked = _rank(inp, model, quads, lifted, registry)
+    timer.tick("selection")
+    out = _board_model(inp, quads, lifted, ranked)
+    timer.tick("model")
+    out.timings_ms = timer.times
+    return out
+
+
+@dataclass(frozen=True)
+class _Ranked:
+    """The lifted candidates in the furniture frame ``(N, 4, 3)``, the colour contrast across
+    their weakest side ``(N,)`` and their :class:`~.select.Selection`."""
+
+    corners_furniture: FloatArray
+    contrast: FloatArray
+    selection: Selection
+
+
+def _rank(
+    inp: _Inputs,
+    model: IMModel,
+    quads: QuadrangleResult,
+    lifted: list[Lifted],
+    registry: KindRegistry | None,
+) -> _Ranked:
+    """Score and select the lifted candidates (:func:`~.select.select_board`), the earlier
+    stages' evidence as the prior."""
+    contrast = side_contrast(inp.before, np.stack([quads.corners[lf.index] for lf in lifted]))
+    corners_teach = np.stack([c.corners for c in lifted])
+    corners_furniture = transform_points(inp.T_furniture_teach, corners_teach)
     grasp = np.asarray(model.grasp.T_furniture_hand, dtype=np.float64)[:3, 3]
-    ef = edge_field(after, EDGE_CANNY)
+    ef = edge_field(inp.after, EDGE_CANNY)
     if quads.edges is not None and QUAD_CANNY == EDGE_CANNY:
         efb = EdgeField(quads.edges.bins, quads.scale)  # the before image's edges, once
     else:
-        efb = edge_field(before, EDGE_CANNY)
-    sel = select_board(
-        C_f,
-        art,
-        q,
+        efb = edge_field(inp.before, EDGE_CANNY)
+    selection = select_board(
+        corners_furniture,
+        model.articulation,
+        inp.q,
         ef,
-        K,
-        T_after,
-        T_odom_f,
+        inp.K,
+        inp.T_teach_camera_after,
+        inp.T_teach_furniture,
         grasp=grasp,
         registry=registry,
         before=efb,
-        T_ref_camera_before=T_before,
+        T_ref_camera_before=inp.T_teach_camera_before,
         prior=_prior(lifted, quads.scores, contrast),
     )
-    tick("selection")
-    cands = []
-    for i in sel.order.tolist():
-        lf = lifted[i]
-        cands.append(
-            BoardCandidate(
-                corners=C_f[i],
-                score=float(sel.score[i]),
-                kept=bool(sel.kept[i]),
-                width=lf.width,
-                height=lf.height,
-                match=float(sel.match[i]),
-                match_before=float(sel.match_before[i]),
-                grasp=float(sel.grasp[i]),
-                quad_score=float(quads.scores[lf.index]),
-                plane_rms=lf.plane_rms,
-                rim=lf.edge_inliers,
-                contrast=float(contrast[i]),
-                image_corners=_pix(quads.corners[lf.index]),
-                predicted_corners=_pix(sel.predicted[i]),
-            )
-        )
+    return _Ranked(corners_furniture, contrast, selection)
+
+
+def _candidate(
+    quads: QuadrangleResult, lf: Lifted, ranked: _Ranked, i: int
+) -> BoardCandidate:
+    """The :class:`~imfurn.models.BoardCandidate` of lifted candidate ``i``."""
+    sel = ranked.selection
+    return BoardCandidate(
+        corners=ranked.corners_furniture[i],
+        score=float(sel.score[i]),
+        kept=bool(sel.kept[i]),
+        width=lf.width,
+        height=lf.height,
+        match=float(sel.match[i]),
+        match_before=float(sel.match_before[i]),
+        grasp=float(sel.grasp[i]),
+        quad_score=float(quads.scores[lf.index]),
+        plane_rms=lf.plane_rms,
+        rim=lf.edge_inliers,
+        contrast=float(ranked.contrast[i]),
+        image_corners=_pix(quads.corners[lf.index]),
+        predicted_corners=_pix(sel.predicted[i]),
+    )
+
+
+def _board_model(
+    inp: _Inputs, quads: QuadrangleResult, lifted: list[Lifted], ranked: _Ranked
+) -> FrontBoardModel:
+    """Every candidate, best first, and the best kept one as the board (or the reason none)."""
+    sel = ranked.selection
+    cands = [_candidate(quads, lifted[i], ranked, i) for i in sel.order.tolist()]
     n_kept = int(sel.kept.sum())
     out = FrontBoardModel(
         candidates=cands,
-        n_quadrangles=n_quads,
+        n_quadrangles=len(quads),
         n_candidates=len(cands),
         n_kept=n_kept,
-        q=q,
+        q=inp.q,
     )
     if n_kept == 0:
         out.reason = "no candidate matches the after image where the taught motion puts it"
-        tick("model")
-        out.timings_ms = times
         return out
     best = int(next(i for i in sel.order if sel.kept[i]))
     lf = lifted[best]
-    out.corners = C_f[best]
+    out.corners = ranked.corners_furniture[best]
     out.width, out.height = lf.width, lf.height
-    out.center = C_f[best].mean(axis=0)
-    out.normal = T_f_odom[:3, :3] @ lf.normal
-    try:
-        uv = _project(K, T_before, lf.corners)
-        out.appearance_png = appearance_patch(before, uv, lf.width, lf.height)
-    except (ImfurnError, np.linalg.LinAlgError):  # pragma: no cover - defensive
-        out.appearance_png = None
-    tick("model")
-    out.timings_ms = times
+    out.center = ranked.corners_furniture[best].mean(axis=0)
+    out.normal = inp.T_furniture_teach[:3, :3] @ lf.normal
+    out.appearance_png = _appearance(inp, lf)
     return out
+
+
+def _appearance(inp: _Inputs, lf: Lifted) -> str | None:
+    """The board's appearance patch, rectified from the before image."""
+    try:
+        T_camera_teach = np.linalg.inv(inp.T_teach_camera_before)
+        uv = project(transform_points(T_camera_teach, lf.corners), inp.K)
+        return appearance_patch(inp.before, uv, lf.width, lf.height)
+    except (ImfurnError, np.linalg.LinAlgError):  # pragma: no cover - defensive
+        return None

@@ -1,16 +1,10 @@
-"""2D quadrangles -> 3D rectangles on the scan's triangle patches (paper section III-C).
+"""2D quadrangles + the scan's triangle patches -> 3D board rectangles (paper section III-C).
 
-Each image quadrangle is cast through the camera onto the patches: rays through a grid of points
-inside it (the corners themselves may fall on the gap around a board) hit the mesh
-(``trimesh`` ray casting, Embree when installed); a robust plane is fitted to the hits; the
-quadrangle is kept when the hits are many, near-planar, the plane roughly vertical and facing the
-camera; its four corner rays are intersected with that plane and a gravity-aligned rectangle is
-fitted to the four 3D corners (centre, outward normal, width, height).  A ring of rays just
-inside the sides measures how much of the rim lies on that plane (``edge_inliers``).
-
-Frames: image quadrangles are pixels of the camera whose pose is ``T_ref_camera`` (optical frame,
-x right, y down, z forward); the mesh and every 3D result are in the reference frame ``ref`` (the
-odometry frame in the pipeline), z up.
+In: image quadrangles ``(N, 4, 2)`` (TL, TR, BR, BL pixels of the camera at ``T_ref_camera``,
+optical frame) and the patches (:func:`.patches.scan_mesh`) in the reference frame ``ref`` (the
+teach frame in the pipeline), z up.  Out: a :class:`Lifted` per quadrangle that lands on a
+near-planar, near-vertical patch facing the camera: a gravity-aligned rectangle, its normal,
+size, plane fit and rim evidence, in the reference frame.
 """
 
 from __future__ import annotations
@@ -21,7 +15,9 @@ import cv2
 import numpy as np
 import trimesh
 
+from imfurn._types import BoolArray, FloatArray, Points3, Pose, Vec3
 from imfurn.errors import InputError
+from imfurn.geometry import transform_points
 
 __all__ = ["Lifted", "lift_quadrangles", "pixel_rays"]
 
@@ -193,8 +189,7 @@ def _faces_under(
     size = (px.max(axis=0) - o + 1).astype(np.intp)
     if float(size[0]) * float(size[1]) > _MAX_HITMAP:  # pixels far outside any image
         return np.arange(len(F))
-    Ti = np.linalg.inv(T_ref_camera)
-    p = mesh.vertices @ Ti[:3, :3].T + Ti[:3, 3]
+    p = transform_points(np.linalg.inv(T_ref_camera), mesh.vertices)
     z = p[:, 2]
     front = z > 1e-6
     zs = np.where(front, z, 1.0)
@@ -274,32 +269,20 @@ def lift_quadrangles(
     T_ref_camera = np.asarray(T_ref_camera, dtype=np.float64)
     up_v = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=np.float64)
     up_v = up_v / np.linalg.norm(up_v)
-    n = len(Q)
-    inner = _interior(Q)  # (n, G, 2)
-    ring = _interior(Q, ring=True)  # (n, R, 2)
-    g, nr = inner.shape[1], ring.shape[1]
-    samples = np.concatenate([inner, ring], axis=1)
-    all_hits, eye = _cast(mesh, samples.reshape(-1, 2), K, T_ref_camera)
-    all_hits = all_hits.reshape(n, g + nr, 3)
-    hits, ring_hits = all_hits[:, :g], all_hits[:, g:]
-    valid = np.isfinite(hits[..., 0])
-    frac = valid.sum(axis=1) / g
-    c, nrm, rms, n_in = _robust_planes(hits, valid & (frac >= MIN_HIT_FRACTION)[:, None])
-    ok = (frac >= MIN_HIT_FRACTION) & (n_in >= MIN_INLIER_FRACTION * g) & (rms <= MAX_PLANE_RMS)
-    nrm = np.where((np.einsum("nj,nj->n", nrm, eye - c) < 0)[:, None], -nrm, nrm)  # outward
-    ok &= np.abs(nrm @ up_v) <= np.sin(np.radians(MAX_TILT_DEG))
+    hits, ring_hits, eye = _sample_hits(Q, mesh, K, T_ref_camera)
+    planes = _board_planes(hits, eye, up_v)
     corner_dirs, _ = pixel_rays(Q.reshape(-1, 2), K, T_ref_camera)
-    corner_dirs = corner_dirs.reshape(n, 4, 3)
-    denom = np.einsum("nkj,nj->nk", corner_dirs, nrm)
-    ok &= (np.abs(denom) >= 1e-6).all(axis=1)
+    corner_dirs = corner_dirs.reshape(len(Q), 4, 3)
+    denom = np.einsum("nkj,nj->nk", corner_dirs, planes.normal)
+    ok = planes.ok & (np.abs(denom) >= 1e-6).all(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.einsum("nj,nj->n", c - eye, nrm)[:, None] / denom
+        t = np.einsum("nj,nj->n", planes.center - eye, planes.normal)[:, None] / denom
     ok &= (t > 0).all(axis=1)
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return []
     X = eye + t[idx, :, None] * corner_dirs[idx]
-    c, nrm = c[idx], nrm[idx]
+    c, nrm = planes.center[idx], planes.normal[idx]
     with np.errstate(invalid="ignore"):  # NaN (no hit) counts as off
         on = np.abs(np.einsum("nkj,nj->nk", ring_hits[idx] - c[:, None, :], nrm)) <= INLIER_TOL
     edge_in = on.mean(axis=1)
@@ -314,10 +297,51 @@ def lift_quadrangles(
             normal=nrm[j],
             width=float(w[j]),
             height=float(h[j]),
-            plane_rms=float(rms[idx[j]]),
-            hit_fraction=float(frac[idx[j]]),
+            plane_rms=float(planes.rms[idx[j]]),
+            hit_fraction=float(planes.hit_fraction[idx[j]]),
             raw_corners=X[j],
             edge_inliers=float(edge_in[j]),
         )
         for j in np.flatnonzero(size_ok).tolist()
     ]
+
+
+def _sample_hits(
+    Q: FloatArray, mesh: trimesh.Trimesh, K: FloatArray, T_ref_camera: Pose
+) -> tuple[FloatArray, FloatArray, Vec3]:
+    """The hits ``(N, G, 3)`` of the interior rays and ``(N, R, 3)`` of the ring rays of each
+    quadrangle (NaN for none), and the camera centre; reference frame."""
+    n = len(Q)
+    inner = _interior(Q)  # (n, G, 2)
+    ring = _interior(Q, ring=True)  # (n, R, 2)
+    g, nr = inner.shape[1], ring.shape[1]
+    samples = np.concatenate([inner, ring], axis=1)
+    all_hits, eye = _cast(mesh, samples.reshape(-1, 2), K, T_ref_camera)
+    all_hits = all_hits.reshape(n, g + nr, 3)
+    return all_hits[:, :g], all_hits[:, g:], eye
+
+
+@dataclass(frozen=True)
+class _Planes:
+    """Robust planes of the interior hits ``(N,)``: centre, outward normal, inlier rms, the
+    fraction of rays that hit, and whether the plane may be a board's (``ok``)."""
+
+    center: Points3
+    normal: Points3
+    rms: FloatArray
+    hit_fraction: FloatArray
+    ok: BoolArray
+
+
+def _board_planes(hits: FloatArray, eye: Vec3, up: Vec3) -> _Planes:
+    """Planes through the interior hits ``(N, G, 3)``; ``ok`` where enough rays hit, the plane
+    fits the majority of them within :data:`MAX_PLANE_RMS` and is within
+    :data:`MAX_TILT_DEG` of vertical; normals turned towards the camera at ``eye``."""
+    g = hits.shape[1]
+    valid = np.isfinite(hits[..., 0])
+    frac = valid.sum(axis=1) / g
+    c, nrm, rms, n_in = _robust_planes(hits, valid & (frac >= MIN_HIT_FRACTION)[:, None])
+    ok = (frac >= MIN_HIT_FRACTION) & (n_in >= MIN_INLIER_FRACTION * g) & (rms <= MAX_PLANE_RMS)
+    nrm = np.where((np.einsum("nj,nj->n", nrm, eye - c) < 0)[:, None], -nrm, nrm)  # outward
+    ok &= np.abs(nrm @ up) <= np.sin(np.radians(MAX_TILT_DEG))
+    return _Planes(center=c, normal=nrm, rms=rms, hit_fraction=frac, ok=ok)

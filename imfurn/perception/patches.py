@@ -1,15 +1,9 @@
 """Laser scan -> triangle patches (stage 1 of the front-board model, paper section III-C).
 
-The tilting laser measures scan lines (one per tilt angle), each a fan of beams.  An organised
-scan ``(lines, beams, 3)`` is triangulated along its own grid: every cell of two neighbouring
-lines and two neighbouring beams gives two triangles.  Triangles that span a depth discontinuity
-(an edge longer than :data:`DISCONTINUITY` times the median cell size, scaled by range) are
-dropped, so a board, the carcass behind its gap and the wall stay separate patches.  An
-unorganised scan ``(M, 3)`` is triangulated by a Delaunay triangulation of its viewing
-directions (azimuth, elevation) and filtered the same way.
-
-Frames: the input points are in the SCAN frame (origin at the laser's centre); the mesh is
-returned in the frame ``T_out_scan`` maps to (the odometry frame in the pipeline).
+In: an organised ``(lines, beams, 3)`` or unorganised ``(M, 3)`` scan in the LASER frame (ranges
+from its origin).  Out: a ``trimesh.Trimesh`` of the surfaces, triangles across a depth
+discontinuity (:data:`DISCONTINUITY`) dropped, in the frame ``T_out_scan`` maps to (the teach
+frame in the pipeline).  :func:`decimate_beams` thins an organised scan's beams beforehand.
 """
 
 from __future__ import annotations
@@ -18,15 +12,48 @@ import numpy as np
 import trimesh
 from scipy.spatial import Delaunay, QhullError
 
+from imfurn._types import FloatArray
 from imfurn.errors import InputError
+from imfurn.geometry import transform_points
 
-__all__ = ["DISCONTINUITY", "scan_mesh"]
+__all__ = ["DISCONTINUITY", "decimate_beams", "scan_mesh"]
 
 #: an edge longer than this many median cell sizes (at its range) breaks the surface: at the
 #: default a step of more than ~4 degrees x range, while surfaces seen down to ~15 degrees of
 #: grazing incidence stay whole
 DISCONTINUITY = 4.0
 _MIN_EDGE = 0.01  # m: edges shorter than this are never a discontinuity
+_SPACING_SUBSAMPLE = 4  # the scan's spacings are medians over every 4th line and beam
+
+
+def _lengths(X: np.ndarray) -> np.ndarray:
+    """Euclidean lengths of the vectors along the last axis (``np.linalg.norm(X, axis=-1)``,
+    several times faster for 3-vectors)."""
+    return np.sqrt(np.einsum("...k,...k->...", X, X))
+
+
+def decimate_beams(points: FloatArray) -> FloatArray:
+    """An organised scan with its beams thinned to about the spacing of its lines.
+
+    The angular spacings of beams and lines are medians over every
+    :data:`_SPACING_SUBSAMPLE`-th line and beam: only their ratio, rounded, is used.
+    """
+    if points.ndim != 3 or min(points.shape[:2]) < 3:
+        return points
+    k = _SPACING_SUBSAMPLE if min(points.shape[:2]) >= 3 * _SPACING_SUBSAMPLE else 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lines = points[::k]  # every k-th line, all its beams
+        db = _lengths(lines[:, 1:] - lines[:, :-1]) / _lengths(lines[:, 1:])
+        beams = points[:, ::k]  # every k-th beam, all lines
+        dl = _lengths(beams[1:] - beams[:-1]) / _lengths(beams[1:])
+    db, dl = db[np.isfinite(db)], dl[np.isfinite(dl)]
+    if len(db) == 0 or len(dl) == 0:
+        return points
+    sb, sl = float(np.median(db)), float(np.median(dl))
+    if sb <= 0:
+        return points
+    stride = int(max(1, np.ceil(sl / sb - 0.25)))
+    return points[:, ::stride]
 
 
 def _keep_triangles(P: np.ndarray, F: np.ndarray, ratio: float) -> np.ndarray:
@@ -145,17 +172,17 @@ def scan_mesh(
         raise InputError(
             f"expected (lines, beams, 3) or (M, 3) points, got shape {P.shape}", field="scan_points"
         )
-    T = None
+    T_out_laser = None
     if T_out_scan is not None:
-        T = np.asarray(T_out_scan, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        T_out_laser = np.asarray(T_out_scan, dtype=np.float64)
+        if T_out_laser.shape != (4, 4) or not np.all(np.isfinite(T_out_laser)):
             raise InputError("T_out_scan must be a finite 4x4 transform", field="T_out_scan")
     flat = P.reshape(-1, 3)
     with np.errstate(invalid="ignore"):
         r2 = np.einsum("ij,ij->i", flat, flat)
         valid = np.isfinite(r2) & (r2 > 1e-12)  # NaN or inf in any coordinate: not finite
     V = np.where(valid[:, None], flat, 0.0)
-    Vout = V if T is None else V @ T[:3, :3].T + T[:3, 3]
+    Vout = V if T_out_laser is None else transform_points(T_out_laser, V)
     if view is not None:
         valid &= _in_view(Vout, *view)
     if P.ndim == 3:
@@ -178,8 +205,8 @@ def scan_mesh(
 
 def _in_view(X: np.ndarray, K: np.ndarray, T_out_camera: np.ndarray, w: int, h: int) -> np.ndarray:
     """Mask of points ``X`` (output frame) in front of the camera and inside its image + 5 %."""
-    Ti = np.linalg.inv(np.asarray(T_out_camera, dtype=np.float64))
-    p = X @ Ti[:3, :3].T + Ti[:3, 3]
+    T_camera_out = np.linalg.inv(np.asarray(T_out_camera, dtype=np.float64))
+    p = transform_points(T_camera_out, X)
     z = p[:, 2]
     ok = z > 0.05
     zs = np.where(ok, z, 1.0)

@@ -19,16 +19,15 @@ from typing import Any, NamedTuple
 
 import coal
 import numpy as np
-import numpy.typing as npt
 import pinocchio as pin
 
+from imfurn._types import Config, FloatArray, Pose, Poses, Vec3
+from imfurn.geometry import planar_pose
 from imfurn.robot import MobileManipulator, example_robot_data_dir
 
 __all__ = ["Box", "Obstacle", "RobotCollisionModel", "coal_transform"]
 
-FloatArray = npt.NDArray[np.float64]
-
-Box = tuple[str, FloatArray, FloatArray]
+Box = tuple[str, Pose, Vec3]
 """``(name, T_world_box (4, 4) at the box's centre, half extents (3,))``."""
 
 
@@ -39,15 +38,17 @@ class Obstacle(NamedTuple):
 
     name: str
     shape: Any
-    T_world: FloatArray
-    lo: FloatArray
-    hi: FloatArray
+    T_world: Pose
+    lo: Vec3
+    hi: Vec3
     skip_hand: bool = False
 
 
-def coal_transform(T: FloatArray) -> coal.Transform3s:
-    """A 4x4 pose as a coal transform."""
-    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+def coal_transform(T_a_b: Pose) -> coal.Transform3s:
+    """A 4x4 pose ``T_a_b`` as a coal transform."""
+    return coal.Transform3s(
+        np.ascontiguousarray(T_a_b[:3, :3]), np.ascontiguousarray(T_a_b[:3, 3])
+    )
 
 
 class RobotCollisionModel:
@@ -104,9 +105,9 @@ class RobotCollisionModel:
 
         self.hand = np.array([below(o.parentJoint) for o in self.geom.geometryObjects])
         self._last_arm: FloatArray | None = None
-        self._last_G = np.zeros((0, 4, 4))
+        self._last_T_base_geoms: Poses = np.zeros((0, 4, 4))
 
-    def placement_array(self, q: FloatArray) -> FloatArray:
+    def placement_array(self, q: Config) -> Poses:
         """``T_world_geometry`` ``(K, 4, 4)`` of every collision shape at configuration ``q``."""
         arm = np.asarray(q[3:], dtype=np.float64)
         if self._last_arm is None or not np.array_equal(arm, self._last_arm):
@@ -116,18 +117,18 @@ class RobotCollisionModel:
             pin.forwardKinematics(full, self.data, qf)
             pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
             # in the base frame; a drive with the arm held reuses it
-            self._last_G = np.array([M.homogeneous for M in self.gdata.oMg]).reshape(-1, 4, 4)
+            self._last_T_base_geoms = np.array(
+                [M.homogeneous for M in self.gdata.oMg]
+            ).reshape(-1, 4, 4)
             self._last_arm = arm.copy()
-        c, s = math.cos(q[2]), math.sin(q[2])
-        B = np.array([[c, -s, 0.0, q[0]], [s, c, 0.0, q[1]], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
-        return B @ self._last_G
+        return planar_pose(q[0], q[1], q[2]) @ self._last_T_base_geoms
 
-    def placements(self, q: FloatArray) -> list[FloatArray]:
+    def placements(self, q: Config) -> list[Pose]:
         """``T_world_geometry`` (4x4) of every collision shape at configuration ``q``."""
         return list(self.placement_array(q))
 
     def distance(
-        self, q: FloatArray, objects: Sequence[Obstacle], *, reach: float = 0.05
+        self, q: Config, objects: Sequence[Obstacle], *, reach: float = 0.05
     ) -> tuple[float, str | None]:
         """Smallest distance (m, negative when penetrating) of the robot's shapes at ``q`` to
         ``objects`` (world) and which pair it is (``"<link> vs <object>"``).  Only pairs whose
@@ -135,19 +136,20 @@ class RobotCollisionModel:
         phase); ``(inf, None)`` when none does."""
         if not objects:
             return math.inf, None
-        placements = self.placement_array(q)
+        T_world_geoms = self.placement_array(q)
         centers = (
-            np.einsum("kij,kj->ki", placements[:, :3, :3], self.local_centers)
-            + placements[:, :3, 3]
+            np.einsum("kij,kj->ki", T_world_geoms[:, :3, :3], self.local_centers)
+            + T_world_geoms[:, :3, 3]
         )
         # broad phase, every object at once: bounding spheres against the objects' boxes, in
         # the objects' frames
-        T = np.array([o.T_world for o in objects])  # (O, 4, 4)
+        T_world_objects = np.array([o.T_world for o in objects])  # (O, 4, 4)
+        R, t = T_world_objects[:, :3, :3], T_world_objects[:, :3, 3]
         lo = np.array([o.lo for o in objects], dtype=np.float64)  # (O, 3)
         hi = np.array([o.hi for o in objects], dtype=np.float64)
         local = (
-            np.einsum("kj,oji->oki", centers, T[:, :3, :3])
-            - np.einsum("oj,oji->oi", T[:, :3, 3], T[:, :3, :3])[:, None, :]
+            np.einsum("kj,oji->oki", centers, R)
+            - np.einsum("oj,oji->oi", t, R)[:, None, :]
         )
         out = np.maximum(lo[:, None, :] - local, local - hi[:, None, :])
         gap = np.linalg.norm(np.maximum(0.0, out), axis=2)  # (O, K)
@@ -162,7 +164,7 @@ class RobotCollisionModel:
             for i in np.flatnonzero(near[k]):
                 res.clear()
                 d = coal.distance(
-                    self.shapes[i], coal_transform(placements[i]), obj.shape, tf_obj, req, res
+                    self.shapes[i], coal_transform(T_world_geoms[i]), obj.shape, tf_obj, req, res
                 )
                 if d < best:
                     best, what = d, f"{self.links[i]} vs {obj.name}"
@@ -170,7 +172,7 @@ class RobotCollisionModel:
 
     def box_distance(
         self,
-        q: FloatArray,
+        q: Config,
         boxes: Sequence[Box],
         *,
         skip_hand: bool = False,

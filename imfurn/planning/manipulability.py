@@ -1,25 +1,9 @@
-"""Error-recovery manipulability of the source paper (section IV-B, eq. 3, 4, Fig. 6, 7).
+"""Error-recovery manipulability ``C`` of the source paper (section IV-B, eq. 3, 4, Fig. 6, 7).
 
-The cost of a pose is the expected joint motion needed to recover a hand pose error::
-
-    C = integral |k(x_h) - k(x_hat_h)| P(x_h) dx_h                         (eq. 3)
-
-``x_hat_h`` is the hand target in the **base** frame, ``x_h`` the hand pose the robot actually
-finds itself at when the base slipped, odometry drifted or the target was sensed wrongly, ``k``
-inverse kinematics (arm only, from the current arm angles) and ``P`` the error distribution
-(:class:`ErrorModel`).  Smaller is better.  Two modes:
-
-* ``"exact"`` -- ``k`` is :meth:`imfurn.robot.MobileManipulator.ik` from the current arm angles
-  to each of a fixed, seeded set of sampled error poses (finite transforms);
-* ``"fast"`` -- linearised: ``k(x_h) - k(x_hat_h) ~ J_arm^+ dx`` (damped pseudo-inverse of the
-  arm Jacobian in base axes) over the symmetric sigma points of the error distribution.
-
-Trial platform motions (Fig. 7): the platform is moved slightly (forward/back, turn left/right
-for a differential drive; also sideways for an omnidirectional base), the arm re-solves to keep
-the hand where it is in the world, and ``C`` is evaluated for each trial; the trials give the
-platform term ``m`` of eq. (1), (4) -- see :meth:`Manipulability.platform_term`.
-
-Frames: ``base`` (robot base on the floor, x forward, z up) and ``hand`` as in
+In: a robot's arm angles ``theta`` (the hand target is the hand's pose there, ``T_base_hand``)
+and an :class:`ErrorModel`; out: ``C`` (rad, the expected joint motion to recover a hand pose
+error; smaller is better), the costs after trial platform motions (:class:`TrialResult`) and
+the platform term ``m`` of eq. 4 in the base's inputs.  Frames: ``base`` and ``hand`` as in
 :mod:`imfurn.robot`; twists are (v of the hand point, omega) in base axes.
 """
 
@@ -34,12 +18,13 @@ import numpy.typing as npt
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
+from imfurn._types import FloatArray, Pose, Poses
 from imfurn.errors import InputError, RobotError
-from imfurn.robot import MobileManipulator
+from imfurn.geometry import damped_pinv, invert, planar_pose
+from imfurn.robot import Base, MobileManipulator
 
 __all__ = ["ErrorModel", "Manipulability", "TrialResult", "CMode"]
 
-FloatArray = npt.NDArray[np.float64]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 CMode = Literal["fast", "exact"]
 
@@ -112,31 +97,33 @@ def error_twists_batch(p_hands: FloatArray, e: FloatArray) -> FloatArray:
     return out
 
 
-def error_poses(T_base_hand: FloatArray, e: FloatArray) -> FloatArray:
+def error_poses(T_base_hand: Pose, e: FloatArray) -> Poses:
     """Finite error poses ``(N, 4, 4)``: the target ``T_base_hand`` as seen from a base that
     is off by ``(ex, ey, ephi)``, moved by the sensing error ``(s, r)`` (world = base axes)."""
     e = np.atleast_2d(e)
     out = np.empty((e.shape[0], 4, 4))
     for k, (ex, ey, ephi, sx, sy, sz, rx, ry, rz) in enumerate(e):
-        T = T_base_hand.copy()
-        R_s = pin.exp3(np.array([rx, ry, rz]))
-        T[:3, :3] = R_s @ T[:3, :3]
-        T[:3, 3] += (sx, sy, sz)
-        c, s = math.cos(ephi), math.sin(ephi)
-        B = np.array([[c, -s, 0.0, ex], [s, c, 0.0, ey], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
-        Bi = np.eye(4)
-        Bi[:3, :3] = B[:3, :3].T
-        Bi[:3, 3] = -B[:3, :3].T @ B[:3, 3]
-        out[k] = Bi @ T
+        T_base_target = T_base_hand.copy()
+        R_sensing = pin.exp3(np.array([rx, ry, rz]))
+        T_base_target[:3, :3] = R_sensing @ T_base_target[:3, :3]
+        T_base_target[:3, 3] += (sx, sy, sz)
+        T_offbase_base = invert(planar_pose(ex, ey, ephi))
+        out[k] = T_offbase_base @ T_base_target
     return out
 
 
-def _damped_pinv(J: FloatArray, damping: float) -> FloatArray:
-    """Damped pseudo-inverse ``J^T (J J^T + mu^2 I)^-1`` of one ``(6, n)`` or a stack
-    ``(K, 6, n)``."""
-    Jt = np.swapaxes(J, -1, -2)
-    A = J @ Jt + (damping * damping) * np.eye(J.shape[-2])
-    return np.swapaxes(np.linalg.solve(A, J), -1, -2)
+def trial_motions(drive: Base, step: tuple[float, float]) -> FloatArray:
+    """The trial platform inputs of Fig. 7, ``(1 + 2 nu, nu)``: none, then ``+`` and ``-`` one
+    step along each of the base's inputs -- ``step[1]`` (rad) for an input that turns the base,
+    ``step[0]`` (m) for one that moves it; ``(1, 0)`` for a fixed base."""
+    d, a = step
+    turns = drive.S(0.0)[2] != 0.0
+    motions = np.zeros((1 + 2 * drive.nu, drive.nu))
+    for i in range(drive.nu):
+        size = a if turns[i] else d
+        motions[1 + 2 * i, i] = size
+        motions[2 + 2 * i, i] = -size
+    return motions
 
 
 @dataclass(frozen=True)
@@ -198,23 +185,16 @@ class Manipulability:
         self._perm = None if np.array_equal(idx, np.arange(idx.size)) else idx
         self._inv = np.argsort(idx)
         self._hid = robot.frame_id(robot.ee_frame)
-        d, a = self.trial_step
-        if robot.base == "diff_drive":
-            self.motions = np.array([[0, 0], [d, 0], [-d, 0], [0, a], [0, -a]], dtype=float)
-        elif robot.base == "omni":
-            self.motions = np.array(
-                [[0, 0, 0], [d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0], [0, 0, a], [0, 0, -a]],
-                dtype=float,
-            )
-        else:
-            self.motions = np.zeros((1, 0))
+        self.motions = trial_motions(robot.drive, self.trial_step)
         # the moved base frames of the trials (row k-1 for trial k): cos, sin, xy, turn
-        Bs = np.array([self._motion_pose(mo) for mo in self.motions[1:]]).reshape(-1, 4, 4)
+        T_base_newbases = np.array(
+            [self._motion_pose(mo) for mo in self.motions[1:]]
+        ).reshape(-1, 4, 4)
         self._trial_frames = (
-            Bs[:, 0, 0].copy(),
-            Bs[:, 1, 0].copy(),
-            Bs[:, :2, 3].copy(),
-            np.arctan2(Bs[:, 1, 0], Bs[:, 0, 0]),
+            T_base_newbases[:, 0, 0].copy(),
+            T_base_newbases[:, 1, 0].copy(),
+            T_base_newbases[:, :2, 3].copy(),
+            np.arctan2(T_base_newbases[:, 1, 0], T_base_newbases[:, 0, 0]),
         )
 
     # -- C of arm postures -------------------------------------------------------------------
@@ -266,7 +246,7 @@ class Manipulability:
         # IK that cannot move them past it); what the arm cannot recover is charged
         w = self._limit_weights(th)  # (K, n)
         Jw = J / w[:, None, :]  # J W^-1/2
-        A = _damped_pinv(Jw, self.damping) / w[:, :, None]  # W^-1/2 (J W^-1/2)^+ : (K, n, 6)
+        A = damped_pinv(Jw, self.damping) / w[:, :, None]  # W^-1/2 (J W^-1/2)^+ : (K, n, 6)
         # error twists of the sigma points (error_twists_batch): only the heading error's
         # point depends on the hand position
         G = np.broadcast_to(self._G0, (K, *self._G0.shape)).copy()  # (K, 9, 6)
@@ -290,12 +270,12 @@ class Manipulability:
 
     def _exact(self, theta: FloatArray) -> float:
         r = self.robot
-        T = r.hand_pose_base(theta)
-        poses = error_poses(T, self._samples)
+        T_base_hand = r.hand_pose_base(theta)
+        poses = error_poses(T_base_hand, self._samples)
         q0 = np.concatenate(([0.0, 0.0, 0.0], theta))
         total = 0.0
-        for Tk in poses:
-            qk, ok, err = r.ik(Tk, q0, max_iter=self.ik_iters, tol=1e-5)
+        for T_base_target in poses:
+            qk, ok, err = r.ik(T_base_target, q0, max_iter=self.ik_iters, tol=1e-5)
             total += float(np.linalg.norm(qk[3:] - theta))
             if not ok:
                 total += self.error.unreachable_cost * err
@@ -310,48 +290,50 @@ class Manipulability:
         linearised step in fast mode, an IK solve in exact mode.
         """
         r = self.robot
-        if r.base == "none":
+        if not r.drive.mobile:
             raise RobotError(f"{r.name}: a fixed-base robot has no platform motions to try")
         th = np.asarray(theta, dtype=np.float64)
-        K = self.motions.shape[0]
-        thetas = np.empty((K, r.n_arm))
+        thetas = np.empty((self.motions.shape[0], r.n_arm))
         thetas[0] = th
         if self.mode == "fast":
-            J0, p = self._jac_pos(th)
-            A = _damped_pinv(J0, self.damping)
-            # hand position seen from each moved base (T_base_newbase precomputed)
-            c, s, t, dphi = self._trial_frames
-            dx, dy = p[0] - t[:, 0], p[1] - t[:, 1]
-            tws = np.zeros((K - 1, 6))
-            tws[:, 0] = c * dx + s * dy - p[0]
-            tws[:, 1] = -s * dx + c * dy - p[1]
-            tws[:, 5] = -dphi
-            thetas[1:] = np.minimum(np.maximum(th + tws @ A.T, r.lower), r.upper)
+            thetas[1:] = self._trial_thetas_fast(th)
             costs = self._fast(thetas)
-            return TrialResult(self.motions.copy(), costs, thetas, int(np.argmin(costs)))
-        T = r.hand_pose_base(th)
-        p = T[:3, 3]
-        for k in range(1, K):  # exact: IK of the hand's pose seen from the moved base
-            Bi = np.linalg.inv(self._motion_pose(self.motions[k]))
-            qk, _, _ = r.ik(
-                Bi @ T, np.concatenate(([0.0, 0.0, 0.0], th)), max_iter=self.ik_iters, tol=1e-6
-            )
-            thetas[k] = qk[3:]
-        costs = self.costs(thetas)
+        else:
+            thetas[1:] = self._trial_thetas_exact(th)
+            costs = self.costs(thetas)
         return TrialResult(self.motions.copy(), costs, thetas, int(np.argmin(costs)))
 
-    def _motion_pose(self, m: FloatArray) -> FloatArray:
+    def _trial_thetas_fast(self, th: FloatArray) -> FloatArray:
+        """Arm angles ``(K - 1, n)`` keeping the hand in place after each trial motion: one
+        damped least-squares step from ``th``, clamped to the joint limits."""
+        r = self.robot
+        J0, p = self._jac_pos(th)
+        A = damped_pinv(J0, self.damping)
+        # hand position seen from each moved base (T_base_newbase precomputed)
+        c, s, t, dphi = self._trial_frames
+        dx, dy = p[0] - t[:, 0], p[1] - t[:, 1]
+        tws = np.zeros((len(c), 6))
+        tws[:, 0] = c * dx + s * dy - p[0]
+        tws[:, 1] = -s * dx + c * dy - p[1]
+        tws[:, 5] = -dphi
+        return np.minimum(np.maximum(th + tws @ A.T, r.lower), r.upper)
+
+    def _trial_thetas_exact(self, th: FloatArray) -> FloatArray:
+        """Arm angles ``(K - 1, n)`` keeping the hand in place after each trial motion: the
+        IK of the hand's pose seen from the moved base."""
+        r = self.robot
+        T_base_hand = r.hand_pose_base(th)
+        q0 = np.concatenate(([0.0, 0.0, 0.0], th))
+        out = np.empty((self.motions.shape[0] - 1, r.n_arm))
+        for k, motion in enumerate(self.motions[1:]):
+            T_newbase_base = np.linalg.inv(self._motion_pose(motion))
+            qk, _, _ = r.ik(T_newbase_base @ T_base_hand, q0, max_iter=self.ik_iters, tol=1e-6)
+            out[k] = qk[3:]
+        return out
+
+    def _motion_pose(self, m: FloatArray) -> Pose:
         """``T_base_newbase`` after the platform input ``m`` applied for one unit of time."""
-        if self.robot.base == "diff_drive":
-            d, a = m
-            if abs(a) > 1e-9:
-                x, y = d / a * math.sin(a), d / a * (1.0 - math.cos(a))
-            else:
-                x, y = d, 0.0
-        else:
-            x, y, a = m
-        c, s = math.cos(a), math.sin(a)
-        return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1.0]])
+        return planar_pose(*self.robot.drive.integrate(0.0, 0.0, 0.0, m, 1.0))
 
     def platform_term(
         self,

@@ -1,22 +1,8 @@
-"""The plugin contract of imfurn: one hook per thing a furniture kind knows.
+"""The plugin contract: one hook per thing a furniture kind knows.
 
-A *kind* plugin is a plain module (or object) with functions marked ``@hookimpl``, published
-through an entry point in the group ``imfurn``::
-
-    [project.entry-points.imfurn]
-    flap = "imfurn_flap"
-
-The core never names a kind.  It asks every plugin what kinds it knows
-(:func:`imfurn_kinds`), then sends each kind-specific call only to the plugin that declared the
-kind; a plugin therefore answers ``None`` for kinds it does not own.  The core validates every
-answer; a hook that raises (``SystemExit`` included) or answers something invalid costs only its
-own kind — it is that kind's reason for rejection, and every other kind still works (see
-:mod:`imfurn.plugin.registry`).  Arrays handed to a plugin are read-only.  All arrays are float64
-NumPy arrays, all quantities SI.  Plugins should build on :mod:`imfurn.geometry` (robust line and
-circle fits, motions) and :class:`imfurn.plugin.scoring.KindFit`; the core, not the plugin, computes
-likelihoods, information criteria and the generic sanity checks, so every kind is scored alike.
-
-Run the conformance kit :class:`imfurn.testing.KindPluginSuite` in your plugin's tests.
+In: a kind plugin's ``@hookimpl`` functions, published through the entry-point group
+``imfurn``.  Out: answers the core validates (:mod:`imfurn.plugin.registry`): float64 arrays,
+SI units, in the frame each hook names.  Test a plugin with :class:`imfurn.testing.KindPluginSuite`.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from imfurn.geometry import (
     fit_line,
     rotation_about,
     unit,
+    wrap_angle,
 )
 from imfurn.plugin.scoring import KindFit, Track
 
@@ -363,7 +364,7 @@ def _fused_angles(
     rho = np.linalg.norm(rel, axis=1)
     # the angle that turns w onto the sample, in the arc's sense, unwrapped next to `turned`
     phi = sign * (np.arctan2(rel[:, 1], rel[:, 0]) - np.arctan2(w[1], w[0]))
-    phi = turned + (phi - turned + np.pi) % (2 * np.pi) - np.pi
+    phi = turned + wrap_angle(phi - turned)
     var_pos = (1.4826 * float(np.median(np.abs(rho - radius))) + 1e-4) ** 2
     var_phi = var_pos / radius**2
     dev = phi - turned

@@ -1,17 +1,8 @@
 """The plugin manager: entry-point discovery, fault isolation and the kind registry.
 
-Kinds are found through the entry-point group ``imfurn`` — the built-in drawer, sliding door and
-rotating door are installed exactly the way a third party's package is, and the core never
-imports them.  ``IMFURN_PLUGINS`` (comma-separated entry-point names) restricts which plugins
-load; unset loads all, empty loads none.
-
-A plugin that fails to import, whose ``imfurn_kinds`` raises or returns something invalid, or
-whose kind clashes with one already loaded is reported (:meth:`KindRegistry.statuses`) and
-skipped; a hook that raises or returns garbage later is reported and treated as "no answer" for
-that plugin's kinds only (:meth:`KindRegistry.answer` says why).  "Raises" includes
-``SystemExit`` and every other ``BaseException`` but a real ``KeyboardInterrupt`` and
-``GeneratorExit``: third-party code cannot end the process.  With ``strict=True`` every such
-fault raises :class:`~imfurn.errors.PluginError` instead.
+In: the plugins of the entry-point group ``imfurn`` (``IMFURN_PLUGINS``, comma-separated names,
+restricts them; empty loads none).  Out: a :class:`KindRegistry` that sends each kind's calls
+to its plugin only and validates every answer; a faulty plugin costs only its own kinds.
 """
 
 from __future__ import annotations

@@ -1,13 +1,8 @@
 """Scoring and selecting furniture kinds for a hand track (the core side of the plugin contract).
 
-Plugins fit their primitive and return a :class:`KindFit`; the core turns every fit into an
-:class:`~imfurn.models.Articulation` with statistics computed **the same way for every kind**:
-a Gaussian/uniform mixture likelihood of the perpendicular residuals with one shared noise scale,
-the Bayesian information criterion, and generic sanity checks (enough samples and inliers, small
-residuals, a motion that progresses one way).  Selection: lowest ``BIC - 2 log prior`` among
-plausible fits.  Nothing a plugin returns is trusted: :func:`checked_fit` validates every field.
-
-All positions are in the track's frame (metres); ``up`` is the gravity-up direction there.
+In: each plugin's :class:`KindFit` of a :class:`Track` (the handling phase, in the track frame).
+Out: :class:`ScoredFit` records (an :class:`~imfurn.models.Articulation` with statistics computed
+the same way for every kind) and the selection: lowest ``BIC - 2 log prior`` among plausible fits.
 """
 
 from __future__ import annotations

@@ -1,10 +1,8 @@
 """The front-board figure, like Fig. 10 of the paper.
 
-Panels (with the session's images): (I) the before image with its line segments, (II) every 3D
-contour candidate's quadrangle, (III) the candidates' predicted contours over the after image's
-edges, (IV) the kept candidates over the after image, the selected board thick, and the
-appearance patch.  Without images (a model file alone) it draws the candidates in the furniture
-frame, seen from the front, and the appearance patch.
+In: an IM-model with its board record, and optionally the session's before and after images.
+Out: a figure of the segments, 3D contour candidates, predicted contours and the selection (in
+the image), or without images the candidates in the furniture frame seen from the front.
 """
 
 from __future__ import annotations

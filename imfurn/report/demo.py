@@ -1,14 +1,9 @@
-"""The whole story of the paper for one or more kinds: teach, model, plan, open, store.
+"""The demo: for each kind, teach, model, plan, open and store, and write a report.
 
-For each kind: simulate a teaching session (:func:`imfurn.sim.simulate_session`), build the
-IM-model from what the robot recorded (:func:`imfurn.model.build.build_model`, board included),
-place the robot somewhere else than where it was taught, plan the whole-body motion
-(:class:`imfurn.planning.Planner`), play the plan in the simulated world
-(:func:`imfurn.sim.execute.execute`), and write a report: ``index.html`` with the figures, and
-the JSON artefacts (bundle, model, plan, execution check, a model store, a URDF).
-
-Nothing here names a kind; a third-party kind runs through it as the built-in ones do.  The
-figures are those of the benchmarks: the same functions, no special cases.
+In: kind names (default: every installed kind), a robot, a seed.  Out: one :class:`DemoResult`
+per kind, and a report folder (``index.html``, ``summary.json``/``.md``; per kind the session
+bundle, model, plan, execution check and URDF; a model store).  Errors are measured in the
+world frame against the simulator's truth.
 """
 
 from __future__ import annotations
@@ -77,106 +72,149 @@ def start_pose(
     return q
 
 
-_atomic_text = atomic_write_text
-
-
 def _fit_error(model: Any, truth: Any) -> tuple[float, str]:
-    """The model's joint against the truth, in the world through the start odometry."""
-    T_wf = truth.teach.T_world_odom @ model.T_teach_furniture
-    art = model.articulation.transformed(T_wf, "world")
+    """The model's joint against the truth, in the world through the teach frame: the axis
+    error (degrees) of a prismatic joint, else the distance (mm) between the two hinge lines'
+    points nearest the grasp."""
+    T_world_furniture = truth.teach.T_world_odom @ model.T_teach_furniture
+    art = model.articulation.transformed(T_world_furniture, "world")
     true = truth.articulation_world
     if art.joint_type == "prismatic" or true.joint_type == "prismatic":
         return float(np.degrees(axis_angle_to(art.axis, true.axis))), "°"
-    g = T_wf[:3, 3]
+    grasp = T_world_furniture[:3, 3]
 
-    def foot(o: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return o + ((g - o) @ a) * a
+    def foot(origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        return origin + ((grasp - origin) @ axis) * axis
 
     return float(np.linalg.norm(foot(art.origin, art.axis) - foot(true.origin, true.axis))
                  * 1000), "mm"
 
 
-def _one(
-    res: DemoResult, robot: MobileManipulator, seed: int, out: Path, progress: Progress,
-    store: Any,
-) -> DemoResult:
-    from imfurn.model.build import build_model
-    from imfurn.model.urdf import to_urdf
-    from imfurn.planning import Planner
-    from imfurn.report.board import write_png
-    from imfurn.report.plan import plan_figure
-    from imfurn.report.teaching import teaching_figure
-    from imfurn.sim import simulate_session
-    from imfurn.sim.execute import execute, scene_from_session
+class _KindRun:
+    """One kind's run of the demo, stage by stage, filling in its :class:`DemoResult`; the files
+    go to ``out/<kind>/``."""
 
-    kind = res.kind
-    d = out / kind
-    d.mkdir(parents=True, exist_ok=True)
-    progress(f"{kind}: simulating a teaching session (seed {seed})")
-    session, truth = simulate_session(kind, seed=seed, robot=robot)
-    session.save(d / "session", overwrite=True)
-    res.files["teaching"] = str(teaching_figure(session, truth.teach.phases, d / "teaching.png"))
-    res.stage = "model"
-    progress(f"{kind}: building the IM-model (segmentation, fit, front board)")
-    model = build_model(session, source=str(d / "session"))
-    _atomic_text(d / "model.json", model.model_dump_json(indent=1) + "\n")
-    res.files["model"] = str(d / "model.json")
-    res.fitted_kind = model.kind
-    res.fit_error, res.fit_error_unit = _fit_error(model, truth)
-    b = model.board
-    res.candidates = (b.n_candidates, b.n_kept)
-    if b.width is not None and b.height is not None:
-        res.board_error_mm = 1000 * max(abs(b.width - truth.board.width),
-                                        abs(b.height - truth.board.height))
-    try:
-        from imfurn.report.board import render_board_figure
+    def __init__(
+        self, res: DemoResult, robot: MobileManipulator, seed: int, out: Path,
+        progress: Progress, store: Any,
+    ) -> None:
+        self.res, self.robot, self.seed, self.progress, self.store = (
+            res, robot, seed, progress, store
+        )
+        self.kind = res.kind
+        self.dir = out / res.kind
 
-        fig = render_board_figure(model, (session.before, session.after))
-        res.files["board"] = str(write_png(d / "board.png", fig, "board figure"))
-    except ImfurnError as exc:
-        progress(f"{kind}: no board figure ({exc})")
-    version = store.put(f"demo/{kind}", model, note=f"demo seed {seed}")
-    res.files["store"] = f"{store.path} (demo/{kind} v{version})"
-    try:
-        _atomic_text(d / "furniture.urdf", to_urdf(model, name=f"{kind}_furniture"))
-        res.files["urdf"] = str(d / "furniture.urdf")
-    except ImfurnError as exc:
-        progress(f"{kind}: no URDF ({exc})")
-    if model.kind != kind:
-        res.reason = f"the teaching was modelled as a {model.kind}"
-        return res
+    def run(self) -> DemoResult:
+        """Teach, model and export; plan and execute when the teaching was modelled as the
+        kind taught."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        session, truth = self.teach()
+        model = self.model(session, truth)
+        self.export(model, session)
+        if model.kind != self.kind:
+            self.res.reason = f"the teaching was modelled as a {model.kind}"
+            return self.res
+        plan, scene = self.plan(model, truth)
+        if not plan.success and not plan.poses:
+            self.res.reason = f"planning failed at {plan.stage}: {plan.reason}"
+            return self.res
+        self.execute(plan, scene)
+        return self.res
 
-    res.stage = "plan"
-    rng = np.random.default_rng([seed, 7])
-    taught = scene_from_session(truth, model, robot)  # starts where the teaching started
-    scene = replace(taught, q0=start_pose(robot, taught.q0, taught.world_map, rng))
-    progress(f"{kind}: planning the whole-body motion from a new start pose")
-    t = time.perf_counter()
-    plan = Planner(robot, scene.world_map).plan(model, scene.T_world_furniture, scene.q0)
-    res.planning_s = time.perf_counter() - t
-    res.opening_s = plan.timings.get("opening")
-    plan.save(d / "plan.json")
-    res.files["plan"] = str(d / "plan.json")
-    res.files["plan_figure"] = str(plan_figure(plan, model, d / "plan.png",
-                                               world_map=scene.world_map))
-    if not plan.success and not plan.poses:
-        res.reason = f"planning failed at {plan.stage}: {plan.reason}"
-        return res
-    res.stage = "execute"
-    progress(f"{kind}: executing the plan in the simulated world")
-    rep = execute(plan, scene.furniture, robot, scene.world_map)
-    _atomic_text(d / "execution.json", rep.model_dump_json(indent=1) + "\n")
-    res.files["execution"] = str(d / "execution.json")
-    res.opened = rep.reached_opening / rep.target_opening if rep.target_opening else None
-    res.placed = bool(plan.place_point is not None and plan.store)
-    res.store_touches = int(rep.store_collisions)
-    # success as in the benchmarks: the execution check of the approach and the opening
-    res.ok = bool(rep.success and plan.success)
-    if not res.ok:
-        why = rep.reasons or ([plan.reason] if plan.reason else [])
-        res.reason = "; ".join(why) or "the execution check failed"
-    res.stage = "done"
-    return res
+    def _write(self, key: str, name: str, text: str) -> None:
+        atomic_write_text(self.dir / name, text)
+        self.res.files[key] = str(self.dir / name)
+
+    def teach(self) -> tuple[Any, Any]:
+        """A simulated teaching session, saved with its figure: (session, ground truth)."""
+        from imfurn.report.teaching import teaching_figure
+        from imfurn.sim import simulate_session
+
+        self.progress(f"{self.kind}: simulating a teaching session (seed {self.seed})")
+        session, truth = simulate_session(self.kind, seed=self.seed, robot=self.robot)
+        session.save(self.dir / "session", overwrite=True)
+        figure = teaching_figure(session, truth.teach.phases, self.dir / "teaching.png")
+        self.res.files["teaching"] = str(figure)
+        return session, truth
+
+    def model(self, session: Any, truth: Any) -> Any:
+        """The IM-model of the session, saved, with its errors against the truth."""
+        from imfurn.model.build import build_model
+
+        res = self.res
+        res.stage = "model"
+        self.progress(f"{self.kind}: building the IM-model (segmentation, fit, front board)")
+        model = build_model(session, source=str(self.dir / "session"))
+        self._write("model", "model.json", model.model_dump_json(indent=1) + "\n")
+        res.fitted_kind = model.kind
+        res.fit_error, res.fit_error_unit = _fit_error(model, truth)
+        board = model.board
+        res.candidates = (board.n_candidates, board.n_kept)
+        if board.width is not None and board.height is not None:
+            res.board_error_mm = 1000 * max(abs(board.width - truth.board.width),
+                                            abs(board.height - truth.board.height))
+        return model
+
+    def export(self, model: Any, session: Any) -> None:
+        """The board figure, the model store's new version and the URDF (a figure or a URDF
+        that cannot be made is reported, not fatal)."""
+        from imfurn.model.urdf import to_urdf
+        from imfurn.report.board import render_board_figure, write_png
+
+        try:
+            fig = render_board_figure(model, (session.before, session.after))
+            self.res.files["board"] = str(write_png(self.dir / "board.png", fig, "board figure"))
+        except ImfurnError as exc:
+            self.progress(f"{self.kind}: no board figure ({exc})")
+        key = f"demo/{self.kind}"
+        version = self.store.put(key, model, note=f"demo seed {self.seed}")
+        self.res.files["store"] = f"{self.store.path} ({key} v{version})"
+        try:
+            self._write("urdf", "furniture.urdf", to_urdf(model, name=f"{self.kind}_furniture"))
+        except ImfurnError as exc:
+            self.progress(f"{self.kind}: no URDF ({exc})")
+
+    def plan(self, model: Any, truth: Any) -> tuple[Any, Any]:
+        """The whole-body plan from a start pose away from the taught one, saved with its
+        figure: (plan, scene)."""
+        from imfurn.planning import Planner
+        from imfurn.report.plan import plan_figure
+        from imfurn.sim.execute import scene_from_session
+
+        res = self.res
+        res.stage = "plan"
+        rng = np.random.default_rng([self.seed, 7])
+        taught = scene_from_session(truth, model, self.robot)  # starts where the teaching did
+        scene = replace(taught, q0=start_pose(self.robot, taught.q0, taught.world_map, rng))
+        self.progress(f"{self.kind}: planning the whole-body motion from a new start pose")
+        t = time.perf_counter()
+        plan = Planner(self.robot, scene.world_map).plan(model, scene.T_world_furniture, scene.q0)
+        res.planning_s = time.perf_counter() - t
+        res.opening_s = plan.timings.get("opening")
+        plan.save(self.dir / "plan.json")
+        res.files["plan"] = str(self.dir / "plan.json")
+        res.files["plan_figure"] = str(plan_figure(plan, model, self.dir / "plan.png",
+                                                   world_map=scene.world_map))
+        return plan, scene
+
+    def execute(self, plan: Any, scene: Any) -> None:
+        """The plan played in the simulated world; success as in the benchmarks: the execution
+        check of the approach and the opening."""
+        from imfurn.sim.execute import execute
+
+        res = self.res
+        res.stage = "execute"
+        self.progress(f"{self.kind}: executing the plan in the simulated world")
+        rep = execute(plan, scene.furniture, self.robot, scene.world_map)
+        self._write("execution", "execution.json", rep.model_dump_json(indent=1) + "\n")
+        res.opened = rep.reached_opening / rep.target_opening if rep.target_opening else None
+        res.placed = bool(plan.place_point is not None and plan.store)
+        res.store_touches = int(rep.store_collisions)
+        res.ok = bool(rep.success and plan.success)
+        if not res.ok:
+            why = rep.reasons or ([plan.reason] if plan.reason else [])
+            res.reason = "; ".join(why) or "the execution check failed"
+        res.stage = "done"
 
 
 _COLUMNS = ("kind", "fit error", "board size error", "candidates", "planning", "opened",
@@ -293,13 +331,14 @@ def run_demo(
     for i, kind in enumerate(todo):
         res = DemoResult(kind=kind)
         try:
-            _one(res, model, seed + 1000 * i, out, say, store)
+            _KindRun(res, model, seed + 1000 * i, out, say, store).run()
         except ImfurnError as exc:  # reported in the table, at the stage it happened
             res.ok, res.reason = False, str(exc)
         results.append(res)
-    _atomic_text(out / "summary.json", json.dumps([asdict(r) for r in results], indent=1) + "\n")
-    _atomic_text(out / "summary.md", _table(results) + "\n")
-    _atomic_text(out / "index.html", _html(results, out, spec.name, seed))
+    summary = json.dumps([asdict(r) for r in results], indent=1)
+    atomic_write_text(out / "summary.json", summary + "\n")
+    atomic_write_text(out / "summary.md", _table(results) + "\n")
+    atomic_write_text(out / "index.html", _html(results, out, spec.name, seed))
     return results
 
 

@@ -1,9 +1,7 @@
 """Picture of a teaching session, like Fig. 5 of the paper.
 
-Left: top view (odometry frame, metres) of the base path and of the hand trajectory, the hand's
-samples coloured by phase (approach, insert, handle, release, return).  Right: the camera
-images before and after teaching, one above the other.  Drawn from what the robot recorded
-(forward kinematics of the joint angles on the odometry), so it works for real bundles too.
+In: a session bundle and its phases.  Out: a PNG: the top view (teach frame, metres) of the base
+path and of the hand trajectory coloured by phase, beside the before and after camera images.
 """
 
 from __future__ import annotations

@@ -1,4 +1,10 @@
-"""Simulated world: generic furniture, a room, a tilting laser scanner and a camera."""
+"""The simulated world: generic furniture in a room, a tilting laser, a camera, a person who
+teaches the robot, and the execution check.
+
+In: furniture specs with a board motion, sensor poses and seeded generators (world frame, z up,
+floor z = 0).  Out: meshes, scans, images, teaching sessions with their ground truth, planning
+scenes (:mod:`imfurn.sim.scenes`) and execution reports (:mod:`imfurn.sim.execute`).
+"""
 
 from imfurn.sim.furniture import Furniture, FurnitureSpec, Motion, room_meshes
 from imfurn.sim.sensors import (

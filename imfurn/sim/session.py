@@ -1,23 +1,11 @@
-"""Whole simulated teaching sessions: random furniture, laser scan, two images and the log.
+"""Whole simulated teaching sessions (section III-B of the paper): random furniture, laser scan,
+two images and the log.
 
-:func:`simulate_session` does what a robot and a person do in section III-B of the paper:
-
-1. a random piece of furniture of the asked kind stands 0.6–1.0 m in front of the robot, whose
-   camera and tilting laser see it;
-2. before teaching, the robot scans it (tilting laser; points in the LASER frame at sample 0)
-   and takes an image (camera at sample 0);
-3. a simulated person teaches the opening (:func:`imfurn.sim.teacher.simulate_teaching`);
-4. with the arm back at rest, the robot takes the second image (camera at the last sample),
-   showing the furniture open.
-
-Nothing here names a furniture kind: the kind's plugin gives the articulation of the random
-board (``articulation_for_board``) and its motion (``board_motion``), and the furniture's
-shape follows from that motion — a board that slides out along its normal pulls a drawer box,
-any other board moves alone in front of the carcass; the handle goes where the board moves the
-most (or on its trailing edge when the whole board translates alike).
-
-World frame: z up, floor at z = 0, the robot starting at the origin facing +x; the odometry
-reads (0, 0, 0) there.
+In: a furniture kind (and optionally a robot, a furniture, an opening) and a seed.  Out
+(:func:`simulate_session`): the :class:`~imfurn.io.session.TeachSession` the robot records
+(scan in the ``laser`` frame and ``before`` image at sample 0, ``after`` image at the last
+sample, odometry in the ``teach`` frame) and the :class:`SimTruth` (``world`` frame: z up, floor
+at z = 0, the robot starting at the origin facing +x, where the odometry reads (0, 0, 0)).
 """
 
 from __future__ import annotations
@@ -26,12 +14,15 @@ import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from imfurn._types import FloatArray, Pose
 from imfurn.errors import InputError
+from imfurn.geometry import transform_points
 from imfurn.io.session import TeachSession, robot_reference
-from imfurn.models import Articulation, BoardGeometry
+from imfurn.models import Articulation, BoardGeometry, KindInfo, TeachLog
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 from imfurn.sim.furniture import Furniture, FurnitureSpec
@@ -44,6 +35,7 @@ from imfurn.sim.sensors import (
     TiltingLaser,
 )
 from imfurn.sim.teacher import TeacherStyle, TeachTruth, Unreachable, simulate_teaching
+from imfurn.sim.teacher.view import in_image
 
 __all__ = ["SimTruth", "random_furniture", "simulate_session"]
 
@@ -119,6 +111,129 @@ def _wood(rng: np.random.Generator) -> tuple[int, int, int]:
     return tuple(int(v) for v in np.clip(base + rng.normal(0, 10, 3), 20, 240))  # type: ignore[return-value]
 
 
+def _kind_info(reg: KindRegistry, kind: str) -> KindInfo:
+    """The kind's description (raises UnknownKind with the list of known kinds)."""
+    info = reg.kinds().get(kind)
+    if info is None:
+        reg.owner(kind)  # raises UnknownKind with the list of known kinds
+        raise AssertionError  # pragma: no cover
+    return info
+
+
+@dataclass(frozen=True)
+class _Front:
+    """The random board and handle: board size (m), handle type and orientation, its diameter
+    and length (m)."""
+
+    w: float
+    h: float
+    handle_type: str
+    orient: str
+    diam: float
+    length: float
+
+
+def _draw_front(rng: np.random.Generator, pulls_out: bool) -> _Front:
+    """A drawer-like front (wide, low, a drawer box behind) or a door-like one moving alone."""
+    if pulls_out:
+        w, h = rng.uniform(0.35, 0.65), rng.uniform(0.14, 0.30)
+        handle_type = "bar" if rng.random() < 0.8 else "knob"
+        orient = "horizontal"
+    else:
+        w, h = rng.uniform(0.35, 0.6), rng.uniform(0.4, 0.75)
+        handle_type = "bar" if rng.random() < 0.7 else "knob"
+        orient = "vertical"
+    diam = rng.uniform(0.010, 0.016) if handle_type == "bar" else rng.uniform(0.022, 0.035)
+    length = rng.uniform(0.09, 0.16)
+    return _Front(w, h, handle_type, orient, diam, length)
+
+
+def _handle_position(
+    reg: KindRegistry,
+    kind: str,
+    rng: np.random.Generator,
+    front: _Front,
+    probe: BoardGeometry,
+    motion: tuple[bool, FloatArray, bool],
+) -> tuple[float, float]:
+    """``(hy, hz)`` of the handle on the board: the point of the board that moves the most,
+    or the trailing edge when the whole board translates alike (``motion`` as
+    :func:`_motion_class` gives it)."""
+    w, h = front.w, front.h
+    rotates, tdir, pulls_out = motion
+    knob = front.handle_type == "knob"
+    ey = front.diam / 2 if (knob or front.orient == "vertical") else front.length / 2
+    ez = front.diam / 2 if (knob or front.orient == "horizontal") else front.length / 2
+    margin_y = w / 2 - ey - 0.02
+    hz = float(np.clip(rng.uniform(-0.1, 0.25) * h, -(h / 2 - ez - 0.02), h / 2 - ez - 0.02))
+    art_c = reg.articulation_for_board(
+        kind,
+        BoardGeometry(
+            width=w, height=h, thickness=probe.thickness, handle=(0.0, hz), depth=0.45,
+            variant=probe.variant,
+        ),
+    )
+    ys = np.array([-margin_y * rng.uniform(0.8, 1.0), 0.0, margin_y * rng.uniform(0.8, 1.0)])
+    if pulls_out:
+        hy = float(rng.uniform(-0.03, 0.03) * w)
+    elif rotates:
+        D = reg.board_motion(art_c, 0.25 * float(art_c.q_range[1]))
+        pts = np.stack([np.full(3, 0.03), ys, np.full(3, hz)], axis=1)
+        moved = np.linalg.norm(transform_points(D, pts) - pts, axis=1)
+        hy = float(ys[int(np.argmax(moved))])
+    elif abs(tdir[1]) > 0.5:
+        hy = float(ys[0] if tdir[1] > 0 else ys[2])  # trailing edge
+    else:
+        hy = 0.0
+    return float(np.clip(hy, -margin_y, margin_y)), hz
+
+
+def _grey(rng: np.random.Generator, lo: float, hi: float, sigma: float) -> tuple[int, ...]:
+    """A random BGR grey between ``lo`` and ``hi`` with a ``sigma`` tint per channel."""
+    return tuple(int(v) for v in np.clip(rng.uniform(lo, hi) + rng.normal(0, sigma, 3), 0, 255))
+
+
+def _spec_fields(
+    rng: np.random.Generator,
+    front: _Front,
+    thick: float,
+    handle: tuple[float, float],
+    pulls_out: bool,
+) -> dict[str, Any]:
+    """The FurnitureSpec fields of the random furniture but its pose and joint range."""
+    w, h = front.w, front.h
+    hy, hz = handle
+    hb = rng.uniform(0.45, 1.0) - hz  # the handle 0.45–1.0 m above the floor
+    hb = max(hb, h / 2 + 0.06)  # keep the board off the floor
+    top_extra = rng.uniform(0.03, 0.25)
+    frame_w = rng.uniform(0.02, 0.05)
+    return dict(
+        board_width=float(w),
+        board_height=float(h),
+        board_thickness=thick,
+        board_height_above_floor=float(hb),
+        board_protrusion=0.0 if pulls_out else thick,
+        carcass_depth=float(rng.uniform(0.38, 0.55)),
+        gap=float(rng.uniform(0.002, 0.005)),
+        carcass_width=float(w + 2 * frame_w),
+        carcass_height=float(hb + h / 2 + top_extra),
+        handle_type=front.handle_type,
+        handle_orientation=front.orient,
+        handle_position=(hy, float(hz)),
+        handle_length=float(front.length),
+        handle_diameter=float(front.diam),
+        handle_standoff=float(rng.uniform(0.028, 0.045)),
+        moving_body="drawer_box" if pulls_out else "board",
+        board_color=_wood(rng),
+        carcass_color=_wood(rng),
+        handle_color=tuple(int(v) for v in rng.uniform(50, 180) * np.ones(3)),
+        wall_color=_grey(rng, 170, 235, 6),
+        floor_color=_grey(rng, 110, 180, 8),
+        # a small pool of texture seeds: procedural textures are cached per seed
+        texture_seed=int(rng.integers(0, _TEXTURE_POOL)),
+    )
+
+
 def random_furniture(
     kind: str,
     rng: np.random.Generator,
@@ -130,13 +245,12 @@ def random_furniture(
 
     Returns its spec (frame F placed in the WORLD), the board's geometry and the kind's
     articulation in the ``board`` frame.  The variant (e.g. the hinge side) is drawn from the
-    kind's ``variants`` unless given.
+    kind's ``variants`` unless given.  Nothing here names a kind: the kind's plugin gives the
+    board's articulation and motion, and the shape follows from that motion (a board that
+    slides out along its normal pulls a drawer box, any other moves alone).
     """
     reg = registry or default_registry()
-    info = reg.kinds().get(kind)
-    if info is None:
-        reg.owner(kind)  # raises UnknownKind with the list of known kinds
-        raise AssertionError  # pragma: no cover
+    info = _kind_info(reg, kind)
     var = variant if variant is not None else str(rng.choice(info.variants))
     if var not in info.variants:
         raise InputError(
@@ -144,88 +258,22 @@ def random_furniture(
         )
     thick = float(rng.uniform(0.016, 0.022))
     probe = BoardGeometry(width=0.5, height=0.5, thickness=thick, depth=0.45, variant=var)
-    rotates, tdir, pulls_out = _motion_class(reg, reg.articulation_for_board(kind, probe))
-    if pulls_out:  # a drawer-like front: wide, low, a drawer box behind
-        w, h = rng.uniform(0.35, 0.65), rng.uniform(0.14, 0.30)
-        handle_type = "bar" if rng.random() < 0.8 else "knob"
-        orient = "horizontal"
-    else:  # a door-like front moving alone
-        w, h = rng.uniform(0.35, 0.6), rng.uniform(0.4, 0.75)
-        handle_type = "bar" if rng.random() < 0.7 else "knob"
-        orient = "vertical"
-    diam = rng.uniform(0.010, 0.016) if handle_type == "bar" else rng.uniform(0.022, 0.035)
-    length = rng.uniform(0.09, 0.16)
-    ey = diam / 2 if (handle_type == "knob" or orient == "vertical") else length / 2
-    ez = diam / 2 if (handle_type == "knob" or orient == "horizontal") else length / 2
-    margin_y = w / 2 - ey - 0.02
-    hz = float(np.clip(rng.uniform(-0.1, 0.25) * h, -(h / 2 - ez - 0.02), h / 2 - ez - 0.02))
-    # where the handle goes: the point of the board that moves the most, or the trailing edge
-    art_c = reg.articulation_for_board(
-        kind,
-        BoardGeometry(
-            width=w, height=h, thickness=thick, handle=(0.0, hz), depth=0.45, variant=var
-        ),
-    )
-    ys = np.array([-margin_y * rng.uniform(0.8, 1.0), 0.0, margin_y * rng.uniform(0.8, 1.0)])
-    if pulls_out:
-        hy = float(rng.uniform(-0.03, 0.03) * w)
-    elif rotates:
-        D = reg.board_motion(art_c, 0.25 * float(art_c.q_range[1]))
-        pts = np.stack([np.full(3, 0.03), ys, np.full(3, hz)], axis=1)
-        moved = np.linalg.norm(pts @ D[:3, :3].T + D[:3, 3] - pts, axis=1)
-        hy = float(ys[int(np.argmax(moved))])
-    elif abs(tdir[1]) > 0.5:
-        hy = float(ys[0] if tdir[1] > 0 else ys[2])  # trailing edge
-    else:
-        hy = 0.0
-    hy = float(np.clip(hy, -margin_y, margin_y))
-    handle_height = float(rng.uniform(0.45, 1.0))
-    hb = handle_height - hz
-    hb = max(hb, h / 2 + 0.06)  # keep the board off the floor
-    top_extra = rng.uniform(0.03, 0.25)
-    frame_w = rng.uniform(0.02, 0.05)
-    carcass_depth = float(rng.uniform(0.38, 0.55))
-    protrusion = 0.0 if pulls_out else thick
-    spec_kw = dict(
-        board_width=float(w),
-        board_height=float(h),
-        board_thickness=thick,
-        board_height_above_floor=float(hb),
-        board_protrusion=protrusion,
-        gap=float(rng.uniform(0.002, 0.005)),
-        carcass_width=float(w + 2 * frame_w),
-        carcass_height=float(hb + h / 2 + top_extra),
-        carcass_depth=carcass_depth,
-        handle_type=handle_type,
-        handle_orientation=orient,
-        handle_position=(hy, float(hz)),
-        handle_length=float(length),
-        handle_diameter=float(diam),
-        handle_standoff=float(rng.uniform(0.028, 0.045)),
-        moving_body="drawer_box" if pulls_out else "board",
-        board_color=_wood(rng),
-        carcass_color=_wood(rng),
-        handle_color=tuple(int(v) for v in rng.uniform(50, 180) * np.ones(3)),
-        wall_color=tuple(
-            int(v) for v in np.clip(rng.uniform(170, 235) + rng.normal(0, 6, 3), 0, 255)
-        ),
-        floor_color=tuple(
-            int(v) for v in np.clip(rng.uniform(110, 180) + rng.normal(0, 8, 3), 0, 255)
-        ),
-        # a small pool of texture seeds: procedural textures are cached per seed
-        texture_seed=int(rng.integers(0, _TEXTURE_POOL)),
-    )
+    motion = _motion_class(reg, reg.articulation_for_board(kind, probe))
+    pulls_out = motion[2]
+    front = _draw_front(rng, pulls_out)
+    handle = _handle_position(reg, kind, rng, front, probe, motion)
+    spec_kw = _spec_fields(rng, front, thick, handle, pulls_out)
     # placement: the board's face 0.6–1.0 m ahead, facing the robot
     dist = float(rng.uniform(0.6, 1.0))
     lateral = float(rng.uniform(-0.12, 0.12))
     yaw = math.pi + float(rng.uniform(-0.25, 0.25))
     spec0 = FurnitureSpec(pose=(dist, lateral, yaw), joint_range=(0.0, 1.0), **spec_kw)
-    depth = spec0.effective_drawer_depth if pulls_out else carcass_depth
+    depth = spec0.effective_drawer_depth if pulls_out else spec0.carcass_depth
     board = BoardGeometry(
-        width=float(w),
-        height=float(h),
+        width=float(front.w),
+        height=float(front.h),
         thickness=thick,
-        handle=(hy, float(hz)),
+        handle=(handle[0], float(handle[1])),
         depth=float(depth),
         variant=var,
     )
@@ -261,26 +309,14 @@ def _laser_for(furniture: Furniture, T_world_laser: np.ndarray) -> TiltingLaser:
     corners = np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    T = furniture.T_world_furniture
-    pw = corners @ T[:3, :3].T + T[:3, 3]
-    Ti = np.linalg.inv(T_world_laser)
-    pl = pw @ Ti[:3, :3].T + Ti[:3, 3]
+    pw = transform_points(furniture.T_world_furniture, corners)
+    pl = transform_points(np.linalg.inv(T_world_laser), pw)
     elev = np.degrees(np.arctan2(pl[:, 2], np.hypot(pl[:, 0], pl[:, 1])))
     tmin = float(np.clip(math.floor(-elev.max() - 4.0), -85.0, 0.0))
     tmax = float(np.clip(math.ceil(-elev.min() + 4.0), 5.0, 85.0))
     if tmax - tmin < 20.0:
         tmin = tmax - 20.0
     return TiltingLaser(tilt_min_deg=tmin, tilt_max_deg=tmax, n_lines=int(tmax - tmin) + 1)
-
-
-def _in_image(k: CameraIntrinsics, T_world_camera: np.ndarray, pts: np.ndarray, m: float) -> bool:
-    Ti = np.linalg.inv(T_world_camera)
-    p = pts @ Ti[:3, :3].T + Ti[:3, 3]
-    if np.any(p[:, 2] <= 0.05):
-        return False
-    u = k.fx * p[:, 0] / p[:, 2] + k.cx
-    v = k.fy * p[:, 1] / p[:, 2] + k.cy
-    return bool(np.all((u >= m) & (u <= k.width - 1 - m) & (v >= m) & (v <= k.height - 1 - m)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -309,6 +345,136 @@ def _robot_parts(
     ref = robot_reference(spec)
     embed = None if ref.startswith("package://") else spec.resolved()
     return model, ref, embed
+
+
+@dataclass(frozen=True)
+class _Taught:
+    """A furniture and its teaching: spec, board, the simulated furniture, log and truth."""
+
+    spec: FurnitureSpec
+    board: BoardGeometry
+    furniture: Furniture
+    log: TeachLog
+    teach: TeachTruth
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What the caller asked of the teaching (None: random) and what it is taught with."""
+
+    kind: str
+    furniture: FurnitureSpec | None
+    variant: str | None
+    opening: float | None
+    style: TeacherStyle | None
+    reg: KindRegistry
+    info: KindInfo
+    rng: np.random.Generator
+    model: MobileManipulator
+    ref: str
+    k: CameraIntrinsics
+
+    def attempt(self, T_world_camera0: Pose | None) -> _Taught:
+        """One furniture (the given one or a random one) and its teaching; Unreachable when
+        the camera does not see the random board or the teacher cannot (or hardly) open it."""
+        reg, rng = self.reg, self.rng
+        if self.furniture is None:
+            spec, board, art = random_furniture(
+                self.kind, rng, registry=reg, variant=self.variant
+            )
+        else:
+            var = self.variant if self.variant is not None else self.info.variants[0]
+            spec = self.furniture
+            board = _board_from_spec(spec, var)
+            art = reg.articulation_for_board(self.kind, board)
+        furn = Furniture(spec, lambda q, a=art: reg.board_motion(a, q))
+        q_hi = float(spec.joint_range[1])
+        if self.opening is not None:
+            target = float(self.opening)
+        else:
+            target = q_hi * float(rng.uniform(0.45, 0.85))
+        if self.furniture is None and T_world_camera0 is not None:
+            if not in_image(self.k, T_world_camera0, furn.board_corners_world(0.0), 10.0):
+                raise Unreachable("the camera does not see the whole board")
+        log, teach = simulate_teaching(
+            self.model, furn, art, opening=min(target, q_hi), rng=rng, robot_ref=self.ref,
+            style=self.style, intrinsics=self.k,
+        )
+        if self.furniture is None and teach.opening < _MIN_OPENED * teach.requested_opening:
+            # the person could hardly move it from where the robot stands: they would not
+            # call that a teaching, and neither do we (a given furniture keeps what it got)
+            raise Unreachable(
+                f"the teacher opened only {teach.opening / teach.requested_opening:.0%} of "
+                "the asked opening"
+            )
+        return _Taught(spec, board, furn, log, teach)
+
+    def teach(self) -> _Taught:
+        """The teaching of the given furniture, or of the first of up to ``_ATTEMPTS`` random
+        ones the robot can be taught to open."""
+        model = self.model
+        q_start = model.configuration(0.0, 0.0, 0.0)
+        T_cam0 = model.camera_pose(q_start) if model.camera_frame else None
+        last_exc: Exception | None = None
+        for _ in range(_ATTEMPTS if self.furniture is None else 1):
+            try:
+                return self.attempt(T_cam0)
+            except Unreachable as exc:
+                if self.furniture is not None:
+                    raise
+                last_exc = exc
+        raise Unreachable(
+            f"{model.name}: no random {self.kind} in {_ATTEMPTS} attempts could be taught"
+            + (f" (last: {last_exc})" if last_exc else "")
+        )
+
+
+@dataclass(frozen=True)
+class _Captures:
+    """The laser scan (at sample 0) and the two images (first and last sample)."""
+
+    laser: TiltingLaser
+    scan: LaserScan
+    lighting: Lighting
+    before: np.ndarray
+    after: np.ndarray
+    T_world_camera: dict[str, Pose]
+
+
+def _capture(
+    model: MobileManipulator,
+    taught: _Taught,
+    k: CameraIntrinsics,
+    render: RenderSettings | None,
+    rng: np.random.Generator,
+) -> _Captures:
+    """Scan and first image at sample 0, second image (furniture open) at the last sample."""
+    furn, teach = taught.furniture, taught.teach
+    q0, qn = teach.q[0], teach.q[-1]
+    lighting = Lighting().varied(rng, 0.2)
+    if model.laser_frame is None or model.camera_frame is None:
+        raise InputError(
+            f"{model.name}: the robot spec needs a camera_frame and a laser_frame to simulate "
+            "a session",
+            field="robot",
+        )
+    T_wl = model.laser_pose(q0)
+    laser = _laser_for(furn, T_wl)
+    scan = laser.scan(furn.scene(0.0), T_wl, rng)
+    camera = _camera(k, render)
+    T_c0, T_c1 = model.camera_pose(q0), model.camera_pose(qn)
+    before = camera.render(furn.scene(0.0), T_c0, rng, lighting)
+    light_after = lighting.model_copy(
+        update={"exposure": lighting.exposure * float(rng.uniform(0.97, 1.03))}
+    )
+    after = camera.render(furn.scene(float(teach.furniture_q[-1])), T_c1, rng, light_after)
+    return _Captures(laser, scan, lighting, before, after, {"before": T_c0, "after": T_c1})
+
+
+def _check_seed(seed: object) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise InputError(f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}",
+                         field="seed")
 
 
 def simulate_session(
@@ -340,90 +506,20 @@ def simulate_session(
     furniture; random furniture is redrawn).
     """
     reg = registry or default_registry()
-    info = reg.kinds().get(kind)
-    if info is None:
-        reg.owner(kind)  # raises UnknownKind
+    info = _kind_info(reg, kind)
     model, ref, embed = _robot_parts(robot)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
-        raise InputError(f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}",
-                         field="seed")
+    _check_seed(seed)
     rng = np.random.default_rng(seed)
     k = intrinsics or CameraIntrinsics()
-    q_start = model.configuration(0.0, 0.0, 0.0)
-    T_cam0 = model.camera_pose(q_start) if model.camera_frame else None
-    last_exc: Exception | None = None
-    for _ in range(_ATTEMPTS if furniture is None else 1):
-        if furniture is None:
-            spec, board, art = random_furniture(kind, rng, registry=reg, variant=variant)
-        else:
-            var = variant if variant is not None else info.variants[0]  # type: ignore[union-attr]
-            spec = furniture
-            board = _board_from_spec(spec, var)
-            art = reg.articulation_for_board(kind, board)
-        furn = Furniture(spec, lambda q, a=art: reg.board_motion(a, q))
-        q_hi = float(spec.joint_range[1])
-        target = float(opening) if opening is not None else q_hi * float(rng.uniform(0.45, 0.85))
-        if furniture is None and T_cam0 is not None:
-            if not _in_image(k, T_cam0, furn.board_corners_world(0.0), 10.0):
-                last_exc = Unreachable("the camera does not see the whole board")
-                continue
-        try:
-            log, teach = simulate_teaching(
-                model,
-                furn,
-                art,
-                opening=min(target, q_hi),
-                rng=rng,
-                robot_ref=ref,
-                style=style,
-                intrinsics=k,
-            )
-        except Unreachable as exc:
-            last_exc = exc
-            if furniture is not None:
-                raise
-            continue
-        if furniture is None and teach.opening < _MIN_OPENED * teach.requested_opening:
-            # the person could hardly move it from where the robot stands: they would not
-            # call that a teaching, and neither do we (a given furniture keeps what it got)
-            last_exc = Unreachable(
-                f"the teacher opened only {teach.opening / teach.requested_opening:.0%} of "
-                "the asked opening"
-            )
-            continue
-        break
-    else:
-        raise Unreachable(
-            f"{model.name}: no random {kind} in {_ATTEMPTS} attempts could be taught"
-            + (f" (last: {last_exc})" if last_exc else "")
-        )
-    variant_used = board.variant
-
-    # sensors: the scan and the first image at sample 0, the second at the last sample
-    q0, qn = teach.q[0], teach.q[-1]
-    lighting = Lighting().varied(rng, 0.2)
-    if model.laser_frame is None or model.camera_frame is None:
-        raise InputError(
-            f"{model.name}: the robot spec needs a camera_frame and a laser_frame to simulate "
-            "a session",
-            field="robot",
-        )
-    T_wl = model.laser_pose(q0)
-    laser = _laser_for(furn, T_wl)
-    scan = laser.scan(furn.scene(0.0), T_wl, rng)
-    camera = _camera(k, render)
-    T_c0, T_c1 = model.camera_pose(q0), model.camera_pose(qn)
-    before = camera.render(furn.scene(0.0), T_c0, rng, lighting)
-    light_after = lighting.model_copy(
-        update={"exposure": lighting.exposure * float(rng.uniform(0.97, 1.03))}
-    )
-    after = camera.render(furn.scene(float(teach.furniture_q[-1])), T_c1, rng, light_after)
+    taught = _Job(kind, furniture, variant, opening, style, reg, info, rng, model, ref, k).teach()
+    cap = _capture(model, taught, k, render, rng)
+    log, variant_used = taught.log, taught.board.variant
     session = TeachSession.create(
         log=log,
         camera=k,
-        before=before,
-        after=after,
-        scan_points=scan.points_grid,
+        before=cap.before,
+        after=cap.after,
+        scan_points=cap.scan.points_grid,
         before_sample=0,
         after_sample=len(log.samples) - 1,
         scan_sample=0,
@@ -434,9 +530,9 @@ def simulate_session(
             "seed": int(seed),
             "variant": variant_used,
             "scanner": {
-                "tilt_deg": [laser.tilt_min_deg, laser.tilt_max_deg],
-                "lines": laser.n_lines,
-                "beams": int(len(laser.beam_angles)),
+                "tilt_deg": [cap.laser.tilt_min_deg, cap.laser.tilt_max_deg],
+                "lines": cap.laser.n_lines,
+                "beams": int(len(cap.laser.beam_angles)),
             },
         },
     )
@@ -444,11 +540,11 @@ def simulate_session(
         kind=kind,
         variant=variant_used,
         seed=int(seed),
-        furniture=furn,
-        teach=teach,
-        scan=scan,
-        T_world_camera={"before": T_c0, "after": T_c1},
-        lighting=lighting,
-        board=board,
+        furniture=taught.furniture,
+        teach=taught.teach,
+        scan=cap.scan,
+        T_world_camera=cap.T_world_camera,
+        lighting=cap.lighting,
+        board=taught.board,
     )
     return session, truth

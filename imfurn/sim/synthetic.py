@@ -7,7 +7,9 @@ direct teaching (Fig. 5 of the paper): a free approach from the robot's rest pos
 into the handle, a pause to grasp, the opening at uneven speed, a pause to let go, a retreat and
 the return — sampled every 300 ms, with Gaussian noise and gross outliers.
 
-World frame: z up, the robot at the origin facing +x; the furniture stands in front of it.
+In: a kind and a seeded ``np.random.Generator``.  Out: a :class:`SyntheticTrack`, the hand's
+positions and orientations in the world frame (z up, the robot at the origin facing +x, the
+furniture in front of it) with the true articulation and ``T_world_board``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
+from imfurn._types import FloatArray, Points3, Pose, Vec3
 from imfurn.geometry import (
     make_pose,
     matrix_to_quat,
@@ -39,17 +43,17 @@ class SyntheticTrack:
     """
 
     kind: str
-    positions: np.ndarray
-    orientations: np.ndarray
-    times: np.ndarray
-    gripper: np.ndarray
+    positions: Points3
+    orientations: FloatArray  # (N, 4) quaternions x, y, z, w
+    times: FloatArray
+    gripper: FloatArray
     phases: Phases
     truth: Articulation
-    grasp: np.ndarray
-    approach: np.ndarray
+    grasp: Vec3
+    approach: Vec3
     radius: float | None
     board: BoardGeometry
-    T_world_board: np.ndarray
+    T_world_board: Pose
 
 
 def random_board(kind: str, rng: np.random.Generator, registry: KindRegistry) -> BoardGeometry:
@@ -91,59 +95,110 @@ def synthetic_track(
     """
     reg = registry or default_registry()
     board = random_board(kind, rng, reg)
-    art_b = reg.articulation_for_board(kind, board)
-    # furniture in front of the robot, its outward normal roughly facing it
+    art_board = reg.articulation_for_board(kind, board)
+    T_world_board = _board_in_front(board, rng)
+    art_world = art_board.transformed(T_world_board, "world")
+    # the hand holds the handle a few centimetres in front of the board
+    grasp_board = np.array([rng.uniform(0.02, 0.04), board.handle[0], board.handle[1]])
+    grasp = transform_points(T_world_board, grasp_board)
+    approach = -T_world_board[:3, 0]
+    R_grasp = _hand_rotation(approach)
+    q_max = art_board.q_range[1] * rng.uniform(0.45, 0.95)
+    q = _opening_profile(q_max, art_board, rng, period)
+    motions = [reg.board_motion(art_world, float(qi)) for qi in q]
+    track = _Track(R_grasp)
+    handling = track.Segment(
+        np.array([transform_points(D, grasp) for D in motions]),
+        np.array([D[:3, :3] @ R_grasp for D in motions]),
+    )
+    if free_motion:
+        track.add_teaching(grasp, T_world_board[:3, 0], handling, motions[-1], rng, period)
+    else:
+        track.add(handling.points, 2, handling.rotations)
+    P, Rs, lab = track.arrays()
+    P, Rs = _corrupt(P, Rs, rng, noise, outliers)
+    truth = art_world.model_copy(update={"q_range": (0.0, float(q_max)), "approach": approach})
+    return SyntheticTrack(
+        kind=kind,
+        positions=P,
+        orientations=matrix_to_quat(Rs),
+        times=np.arange(len(P)) * period,
+        gripper=np.where(lab == 2, 0.03, 0.08).astype(np.float64),  # closed while handling
+        phases=_phases(_phase_bounds(lab), len(P)),
+        truth=truth,
+        grasp=grasp,
+        approach=approach,
+        radius=_grasp_radius(truth, grasp),
+        board=board,
+        T_world_board=T_world_board,
+    )
+
+
+def _board_in_front(board: BoardGeometry, rng: np.random.Generator) -> Pose:
+    """``T_world_board``: the board in front of the robot, its outward normal roughly facing
+    it, the handle 0.35-1 m above the floor."""
     yaw = np.pi + rng.uniform(-0.35, 0.35)
     hz = rng.uniform(0.35, 1.0)
-    T_wb = make_pose(
+    return make_pose(
         rotation_about(np.array([0.0, 0.0, 1.0]), yaw),
         np.array([rng.uniform(0.65, 0.9), rng.uniform(-0.25, 0.25), hz - board.handle[1]]),
     )
-    art_w = art_b.transformed(T_wb, "world")
-    # the hand holds the handle a few centimetres in front of the board
-    grasp_b = np.array([rng.uniform(0.02, 0.04), board.handle[0], board.handle[1]])
-    grasp = transform_points(T_wb, grasp_b)
-    outward = T_wb[:3, 0]
-    approach = -outward
-    R_grasp = _hand_rotation(approach)
 
-    q_max = art_b.q_range[1] * rng.uniform(0.45, 0.95)
-    q = _opening_profile(q_max, art_b, rng, period)
-    handle_pts = np.array([transform_points(reg.board_motion(art_w, float(qi)), grasp) for qi in q])
 
-    handle_rot = np.array([reg.board_motion(art_w, float(qi))[:3, :3] @ R_grasp for qi in q])
-    parts: list[np.ndarray] = []
-    rots: list[np.ndarray] = []
-    labels: list[int] = []
+class _Track:
+    """A track assembled phase by phase: points, hand rotations and phase labels."""
 
-    def add(points: np.ndarray, phase: int, R: np.ndarray | None = None) -> None:
+    @dataclass(frozen=True)
+    class Segment:
+        points: Points3
+        rotations: FloatArray  # (n, 3, 3)
+
+    def __init__(self, R_grasp: FloatArray) -> None:
+        self.R_grasp = R_grasp
+        self.parts: list[Points3] = []
+        self.rots: list[FloatArray] = []
+        self.labels: list[int] = []
+
+    def add(self, points: Points3, phase: int, R: FloatArray | None = None) -> None:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        parts.append(pts)
-        rots.append(np.broadcast_to(R_grasp if R is None else R, (len(pts), 3, 3)).copy())
-        labels.extend([phase] * len(pts))
+        self.parts.append(pts)
+        self.rots.append(np.broadcast_to(self.R_grasp if R is None else R, (len(pts), 3, 3)).copy())
+        self.labels.extend([phase] * len(pts))
 
-    if free_motion:
+    def add_teaching(
+        self,
+        grasp: Vec3,
+        outward: Vec3,
+        handling: _Track.Segment,
+        D_end: Pose,
+        rng: np.random.Generator,
+        period: float,
+    ) -> None:
+        """The phases of a direct teaching round ``handling``: approach from the rest pose,
+        insertion, grasp, handling, let go, retreat, return to rest."""
         rest = np.array([0.25, rng.uniform(-0.25, 0.25), rng.uniform(0.5, 0.8)])
         pre = grasp + outward * rng.uniform(0.06, 0.1)
-        add(_free_curve(rest, pre, rng, period), 0)
-        add(_line(pre, grasp, int(rng.integers(3, 5))), 1)
-        add(np.repeat(grasp[None], int(rng.integers(2, 4)), axis=0), 1)  # close the gripper
-        add(handle_pts, 2, handle_rot)
-        last = handle_pts[-1]
-        add(np.repeat(last[None], int(rng.integers(2, 4)), axis=0), 3, handle_rot[-1])
-        D_end = reg.board_motion(art_w, float(q[-1]))
-        out_end = D_end[:3, :3] @ outward
-        post = last + out_end * rng.uniform(0.06, 0.1)
-        add(_line(last, post, int(rng.integers(3, 5)))[1:], 3, handle_rot[-1])
-        add(_free_curve(post, rest, rng, period)[1:], 4, handle_rot[-1])
-    else:
-        add(handle_pts, 2, handle_rot)
-    P = np.concatenate(parts)
-    Rs = np.concatenate(rots)
-    lab = np.asarray(labels)
+        self.add(_free_curve(rest, pre, rng, period), 0)
+        self.add(_line(pre, grasp, int(rng.integers(3, 5))), 1)
+        self.add(np.repeat(grasp[None], int(rng.integers(2, 4)), axis=0), 1)  # close the gripper
+        self.add(handling.points, 2, handling.rotations)
+        last, R_last = handling.points[-1], handling.rotations[-1]
+        self.add(np.repeat(last[None], int(rng.integers(2, 4)), axis=0), 3, R_last)
+        post = last + (D_end[:3, :3] @ outward) * rng.uniform(0.06, 0.1)
+        self.add(_line(last, post, int(rng.integers(3, 5)))[1:], 3, R_last)
+        self.add(_free_curve(post, rest, rng, period)[1:], 4, R_last)
+
+    def arrays(self) -> tuple[Points3, FloatArray, npt.NDArray[np.int_]]:
+        return np.concatenate(self.parts), np.concatenate(self.rots), np.asarray(self.labels)
+
+
+def _corrupt(
+    P: Points3, Rs: FloatArray, rng: np.random.Generator, noise: float, outliers: float
+) -> tuple[Points3, FloatArray]:
+    """Gaussian position noise (``noise`` m per axis), about 2 degrees of orientation noise
+    per axis, and a fraction ``outliers`` of the positions displaced by 5-20 cm."""
     n = len(P)
     P = P + rng.normal(0.0, noise, size=P.shape)
-    # orientation noise: about 2° per axis
     Rs = (
         quat_to_matrix(
             rng.normal(0.0, np.radians(1.0), size=(n, 3)) @ np.eye(3, 4)
@@ -157,36 +212,28 @@ def synthetic_track(
         d = rng.normal(size=(n_out, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         P[idx] += d * rng.uniform(0.05, 0.2, size=(n_out, 1))
-    gripper = np.where(lab == 2, 0.03, 0.08)  # closed on the handle during handling
-    bounds = [
+    return P, Rs
+
+
+def _phase_bounds(lab: npt.NDArray[np.int_]) -> list[tuple[int, int]]:
+    """``[start, end)`` of each of the five phase labels, ``(0, 0)`` for an absent one."""
+    return [
         (int(np.flatnonzero(lab == k).min()), int(np.flatnonzero(lab == k).max()) + 1)
         if (lab == k).any()
         else (0, 0)
         for k in range(5)
     ]
-    phases = _phases(bounds, n)
-    truth = art_w.model_copy(update={"q_range": (0.0, float(q_max)), "approach": approach})
-    radius = None
-    if truth.joint_type == "revolute":
-        rel = grasp - truth.origin
-        radius = float(np.linalg.norm(rel - (rel @ truth.axis) * truth.axis))
-    return SyntheticTrack(
-        kind=kind,
-        positions=P,
-        orientations=matrix_to_quat(Rs),
-        times=np.arange(n) * period,
-        gripper=gripper.astype(np.float64),
-        phases=phases,
-        truth=truth,
-        grasp=grasp,
-        approach=approach,
-        radius=radius,
-        board=board,
-        T_world_board=T_wb,
-    )
 
 
-def _hand_rotation(approach: np.ndarray) -> np.ndarray:
+def _grasp_radius(truth: Articulation, grasp: Vec3) -> float | None:
+    """The grasp's distance from the hinge axis (revolute kinds), else None."""
+    if truth.joint_type != "revolute":
+        return None
+    rel = grasp - truth.origin
+    return float(np.linalg.norm(rel - (rel @ truth.axis) * truth.axis))
+
+
+def _hand_rotation(approach: Vec3) -> FloatArray:
     """A hand rotation whose z axis is ``approach`` and whose x axis is vertical (a vertical
     grip on the handle)."""
     z = approach / np.linalg.norm(approach)
@@ -210,7 +257,7 @@ def _phases(bounds: list[tuple[int, int]], n: int) -> Phases:
 
 def _opening_profile(
     q_max: float, art: Articulation, rng: np.random.Generator, period: float
-) -> np.ndarray:
+) -> FloatArray:
     """Joint coordinates at each sample: a minimum-jerk opening with uneven speed and maybe a
     hesitation."""
     hand_travel = q_max * (art.radius if art.joint_type == "revolute" else 1.0)
@@ -228,14 +275,12 @@ def _opening_profile(
     return q
 
 
-def _line(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+def _line(a: Vec3, b: Vec3, n: int) -> Points3:
     s = np.linspace(0.0, 1.0, max(n, 2))[:, None]
     return a + s * (b - a)
 
 
-def _free_curve(
-    a: np.ndarray, b: np.ndarray, rng: np.random.Generator, period: float
-) -> np.ndarray:
+def _free_curve(a: Vec3, b: Vec3, rng: np.random.Generator, period: float) -> Points3:
     """A free hand motion from ``a`` to ``b``: a quadratic Bézier bulging up and sideways."""
     dist = float(np.linalg.norm(b - a))
     n = max(4, int(np.ceil(dist / rng.uniform(0.12, 0.2) / period)))

@@ -1,0 +1,332 @@
+"""The task: what the IM-model says about the furniture, placed in the world.
+
+In: an :class:`~imfurn.models.IMModel`, ``T_world_furniture`` and the kind registry (for the
+board motion ``D(s)`` of the model's kind).  Out, all in the **world** frame: hand targets
+along the opening, board footprints (xy), the assumed furniture body, the boxes of the
+furniture the model knows and place points inside the opening.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from imfurn._types import FloatArray, Points3, Pose, Poses
+from imfurn.errors import InputError, PlanningError
+from imfurn.geometry import convex_signed_distance
+from imfurn.models import IMModel
+from imfurn.planning.collision import Box
+from imfurn.plugin.registry import KindRegistry
+
+__all__ = ["TaskGeometry"]
+
+#: the furniture frame's y axis: the hand's fingers close across the board
+_Y_F = np.array([0.0, 1.0, 0.0])
+
+
+@dataclass
+class TaskGeometry:
+    """The furniture in the world: hand targets, board footprints, obstacles, place point.
+
+    ``T_world_furniture`` is the model's furniture frame in the world; ``corners_f`` the
+    board's outer-face corners ``(4, 3)`` in the furniture frame (from the
+    :class:`~imfurn.models.FrontBoardModel`, or assumed, see :meth:`board_corners`);
+    ``D(s)`` comes from the kind's plugin through the registry.
+    """
+
+    model: IMModel
+    T_world_furniture: FloatArray
+    registry: KindRegistry
+    thickness: float = 0.02
+    corners_f: FloatArray = field(init=False)
+    board_assumed: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.registry.owner(self.model.kind)  # UnknownKind when no plugin provides it
+        self.corners_f, self.board_assumed = self.board_corners(self.model)
+        self._D: dict[float, FloatArray] = {}
+
+    @staticmethod
+    def board_corners(model: IMModel) -> tuple[FloatArray, bool]:
+        """Board corners ``(4, 3)`` in the furniture frame and whether they were assumed.
+
+        Without a perceived board (``model.board.corners`` is None) the board is assumed:
+        height 0.4 m centred on the grasp, its face 3 cm behind the grasp; width
+        ``radius + 0.05`` from the hinge past the grasp (revolute) or 0.5 m centred on the
+        grasp (prismatic).
+        """
+        if model.board.corners is not None:
+            try:
+                C = np.array(model.board.corners, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(
+                    "the board's corners must be 4 points (x, y, z)", field="board.corners"
+                ) from None
+            if C.shape != (4, 3) or not np.all(np.isfinite(C)):
+                raise InputError(
+                    f"the board's corners must be 4 finite points (x, y, z), got shape {C.shape}",
+                    field="board.corners",
+                )
+            if float(np.hypot(*(C[1, :2] - C[0, :2]))) < 1e-3:
+                raise InputError(
+                    "the board's top edge (corners 0 to 1) must be at least 1 mm wide "
+                    "horizontally",
+                    field="board.corners",
+                )
+            return C, False
+        art = model.articulation
+        x, h2 = -0.03, 0.2
+        if art.joint_type == "revolute" and art.radius is not None:
+            o = np.asarray(art.origin, dtype=np.float64)
+            u = -o[:2] / max(float(np.linalg.norm(o[:2])), 1e-9)  # hinge -> grasp (y-ish)
+            ya = float(o[1])
+            yb = ya + u[1] * (art.radius + 0.05)
+            left, right = min(ya, yb), max(ya, yb)
+        else:
+            left, right = -0.25, 0.25
+        C = np.array([[x, left, h2], [x, right, h2], [x, right, -h2], [x, left, -h2]])
+        return C, True
+
+    # -- motion --------------------------------------------------------------------------------
+
+    def D(self, s: float) -> FloatArray:
+        """Board displacement ``D(s)`` in the furniture frame (cached)."""
+        key = float(s)
+        D = self._D.get(key)
+        if D is None:
+            D = self._D[key] = self.registry.board_motion(self.model.articulation, key)
+        return D
+
+    def hand_targets(self, openings: Sequence[float]) -> Poses:
+        """``T_world_hand(s)`` ``(N, 4, 4)``: the grasp carried along the board motion."""
+        T_furniture_hand = np.asarray(self.model.grasp.T_furniture_hand, dtype=np.float64)
+        T_world_furniture = self.T_world_furniture
+        return np.array([T_world_furniture @ self.D(s) @ T_furniture_hand for s in openings])
+
+    def board_quads(self, openings: Sequence[float]) -> FloatArray:
+        """Footprints ``(N, 4, 2)`` of the board (world xy) at the given openings: the top
+        edge of the outer face and its copy ``thickness`` behind it.
+
+        A board that moves out along its own normal without turning (a drawer front) pulls
+        the furniture's interior with it: its footprint then reaches back to the closed
+        board's face, so the pulled-out body is an obstacle too.
+        """
+        out = np.empty((len(openings), 4, 2))
+        a0, b0 = self.corners_f[0], self.corners_f[1]
+        T_wf = self.T_world_furniture
+        a00 = (T_wf[:3, :3] @ a0 + T_wf[:3, 3])[:2]
+        b00 = (T_wf[:3, :3] @ b0 + T_wf[:3, 3])[:2]
+        for i, s in enumerate(openings):
+            D = self.D(s)
+            T_world_board = T_wf @ D
+            R_wb, t_wb = T_world_board[:3, :3], T_world_board[:3, 3]
+            a = R_wb @ a0 + t_wb
+            b = R_wb @ b0 + t_wb
+            n = T_world_board[:2, 0] / max(float(np.linalg.norm(T_world_board[:2, 0])), 1e-12)
+            t = self.thickness * n
+            if _pulled_out(D):
+                out[i] = [a[:2], b[:2], b00 - t, a00 - t]
+            else:
+                out[i] = [a[:2], b[:2], b[:2] - t, a[:2] - t]
+        return out
+
+    def body_polygon(self, depth: float) -> FloatArray:
+        """The furniture body assumed behind the closed board: the board's footprint at
+        ``s = 0`` extended ``depth`` backwards (world xy)."""
+        T_wf = self.T_world_furniture
+        a = (T_wf[:3, :3] @ self.corners_f[0] + T_wf[:3, 3])[:2]
+        b = (T_wf[:3, :3] @ self.corners_f[1] + T_wf[:3, 3])[:2]
+        n = T_wf[:2, 0] / max(float(np.linalg.norm(T_wf[:2, 0])), 1e-12)
+        return np.array([a, b, b - depth * n, a - depth * n])
+
+    def known_boxes(self, s: float, frame: float = 0.08, gap: float = 0.01) -> list[Box]:
+        """What the model knows of the furniture, as boxes (world) with the board at opening
+        ``s``: the board (``thickness`` behind its outer face); for a board pulled out along
+        its own normal (a drawer) the body it pulled out of the carcass, from the closed
+        face to the board: its side walls and floor (2 cm thick, inside the board's outline;
+        the interior is where the object goes); and the carcass's front round the closed
+        board's outline (a band ``frame`` wide beyond a ``gap``, 2 cm deep behind the
+        board's thickness)."""
+        C = self.corners_f
+        u, v = C[1] - C[0], C[3] - C[0]
+        w, h = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+        ex = np.array([1.0, 0.0, 0.0])
+        ey = u - (u @ ex) * ex
+        ey /= max(float(np.linalg.norm(ey)), 1e-12)
+        ez = np.cross(ex, ey)
+        R = np.column_stack((ex, ey, ez))
+        c = C.mean(axis=0)
+        t = self.thickness
+        T_wf = self.T_world_furniture
+        D = self.D(s)
+
+        def box(name: str, T_world_part: Pose, centre: FloatArray, half: tuple) -> Box:
+            T_part_box = np.eye(4)
+            T_part_box[:3, :3] = R
+            T_part_box[:3, 3] = centre
+            return (name, T_world_part @ T_part_box, np.asarray(half, dtype=np.float64))
+
+        out = [box("board", T_wf @ D, c - 0.5 * t * ex, (0.5 * t, 0.5 * w, 0.5 * h))]
+        d = D[:3, 3]
+        if _pulled_out(D):
+            depth = float(d[0]) - t
+            if depth > 0:
+                mid = c + 0.5 * depth * ex
+                wall = 0.01  # half thickness of the drawer's walls
+                for name, off, half in (
+                    ("drawer_left", -(0.5 * w - wall) * ey, (0.5 * depth, wall, 0.5 * h)),
+                    ("drawer_right", (0.5 * w - wall) * ey, (0.5 * depth, wall, 0.5 * h)),
+                    ("drawer_floor", -(0.5 * h - wall) * ez, (0.5 * depth, 0.5 * w, wall)),
+                ):
+                    out.append(box(name, T_wf, mid + off, half))
+        back = c - (t + 0.01) * ex
+        hw, hh = 0.5 * w + gap, 0.5 * h + gap
+        for name, dy, dz, half in (
+            ("carcass_top", 0.0, hh + 0.5 * frame, (0.01, hw + frame, 0.5 * frame)),
+            ("carcass_bottom", 0.0, -hh - 0.5 * frame, (0.01, hw + frame, 0.5 * frame)),
+            ("carcass_left", -hw - 0.5 * frame, 0.0, (0.01, 0.5 * frame, hh)),
+            ("carcass_right", hw + 0.5 * frame, 0.0, (0.01, 0.5 * frame, hh)),
+        ):
+            out.append(box(name, T_wf, back + dy * ey + dz * ez, half))
+        return out
+
+    def taught_targets(self, n: int) -> tuple[FloatArray, FloatArray]:
+        """The instructed hand trajectory in the world, resampled by arc length to ``n``
+        poses, and the opening nearest to each (for the board obstacle)."""
+        P = np.asarray(self.model.trajectory.poses, dtype=np.float64)
+        if P.shape[0] < 2:
+            raise PlanningError("the model's instructed trajectory has fewer than 2 poses")
+        T_world_hand = self.T_world_furniture @ P
+        pos = T_world_hand[:, :3, 3]
+        arc = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))))
+        want = np.linspace(0.0, arc[-1], n)
+        k = np.clip(np.searchsorted(arc, want, side="right") - 1, 0, len(arc) - 2)
+        f = np.clip((want - arc[k]) / np.maximum(arc[k + 1] - arc[k], 1e-12), 0.0, 1.0)
+        out = np.empty((n, 4, 4))
+        for i in range(n):
+            R0, R1 = T_world_hand[k[i], :3, :3], T_world_hand[k[i] + 1, :3, :3]
+            out[i] = np.eye(4)
+            out[i][:3, :3] = R0 @ pin.exp3(f[i] * pin.log3(R0.T @ R1))
+            out[i][:3, 3] = (1 - f[i]) * pos[k[i]] + f[i] * pos[k[i] + 1]
+        # nearest opening on the model's path for each pose
+        lo, hi = self.model.articulation.q_range
+        grid = np.linspace(min(lo, 0.0), hi, 200)
+        path = self.hand_targets(grid)[:, :3, 3]
+        d = np.linalg.norm(out[:, None, :3, 3] - path[None], axis=2)
+        return out, grid[np.argmin(d, axis=1)]
+
+    def place_target(self, s_end: float, depth: float) -> tuple[FloatArray, FloatArray] | None:
+        """The preferred place point inside the opening and the hand pose to put an object
+        there (world), or None when the opening leaves no room; see :meth:`place_targets`."""
+        out = self.place_targets(s_end, depth)
+        return out[0] if out else None
+
+    def place_targets(self, s_end: float, depth: float) -> list[tuple[FloatArray, Pose]]:
+        """Place points inside the opening and hand poses ``T_world_hand`` to put an object
+        there (world), best first; empty when the opening leaves no room.
+
+        The board's motion decides, without naming a kind: a board that slid out along its
+        own normal (a drawer, :meth:`_drawer_places`) or any other (doors,
+        :meth:`_door_places`).
+        """
+        C = self.corners_f
+        c = C.mean(axis=0)
+        D = self.D(s_end)
+        R, t = D[:3, :3], D[:3, 3]
+        delta = (R @ c + t) - c
+        angle = float(np.linalg.norm(pin.log3(R)))
+        if angle < math.radians(10) and delta[0] > 0.7 * np.linalg.norm(delta) and delta[0] > 0.08:
+            return self._drawer_places(float(delta[0]))
+        return self._door_places(D, depth)
+
+    def _drawer_places(self, pulled: float) -> list[tuple[FloatArray, Pose]]:
+        """A drawer pulled out by ``pulled`` (m) carries the interior with it: the point lies
+        between the closed face and the pulled board (40 or 60 % of the way), at the board's
+        top edge or up to 8 cm above, the hand pointing down or tilted up to 60 degrees
+        towards the furniture, or level into it over the board (a low drawer: an arm from
+        above would cross the board)."""
+        C = self.corners_f
+        c = C.mean(axis=0)
+        top = float(C[:, 2].max())
+        poses: list[tuple[FloatArray, Pose]] = []
+        for lift in (0.04, 0.08, 0.0):
+            for frac in (0.6, 0.4):
+                for tilt in (45.0, 30.0, 60.0, 0.0, 90.0):
+                    a = math.radians(tilt)
+                    p_f = np.array([c[0] + frac * (pulled - self.thickness), c[1], top + lift])
+                    z_h = np.array([-math.sin(a), 0.0, -math.cos(a)])
+                    poses.append(self._hand_frame(self.T_world_furniture, p_f, z_h, _Y_F))
+        return poses
+
+    def _door_places(self, D: Pose, depth: float) -> list[tuple[FloatArray, Pose]]:
+        """A door open by ``D``: the point is ``depth`` behind the part of the closed board's
+        outline the open board no longer covers, centred across it, 12 cm above its lower edge
+        (the cavity's floor) or above its middle (a shelf), the hand pointing in (level, or
+        tilted 20 degrees down / up)."""
+        free = self._uncovered_outline(D)
+        if len(free) < 6:
+            return []
+        c = self.corners_f.mean(axis=0)
+        centre = free.mean(axis=0)
+        z_lo = float(free[:, 2].min())
+        poses: list[tuple[FloatArray, Pose]] = []
+        # the object rests on the cavity's floor (just above the opening's lower edge) or
+        # on a shelf at mid-height; the interior is not modelled, so these are guesses
+        for z in (z_lo + 0.12, float(centre[2]) + 0.12, z_lo + 0.2):
+            p_f = np.array([c[0] - depth, centre[1], z])
+            for tilt in (0.0, 20.0, -20.0):
+                a = math.radians(tilt)
+                z_h = np.array([-math.cos(a), 0.0, -math.sin(a)])
+                poses.append(self._hand_frame(self.T_world_furniture, p_f, z_h, _Y_F))
+        return poses
+
+    def _uncovered_outline(self, D: Pose) -> Points3:
+        """Points of an 11 x 11 grid over the closed board's outline (furniture frame) that
+        the board opened by ``D`` no longer covers (3 cm margin)."""
+        C = self.corners_f
+        c = C.mean(axis=0)
+        R, t = D[:3, :3], D[:3, 3]
+        ys = np.linspace(C[:, 1].min(), C[:, 1].max(), 11)
+        zs = np.linspace(C[:, 2].min(), C[:, 2].max(), 11)
+        Y, Z = np.meshgrid(ys, zs)
+        pts = np.stack([np.full(Y.size, c[0]), Y.ravel(), Z.ravel()], axis=1)
+        moved = C @ R.T + t  # open board corners (furniture frame)
+        quad = moved[:, 1:]
+        covered = np.zeros(len(pts), dtype=bool)
+        area = 0.5 * abs(
+            float(
+                np.dot(quad[:, 0], np.roll(quad[:, 1], -1))
+                - np.dot(quad[:, 1], np.roll(quad[:, 0], -1))
+            )
+        )
+        if area > 1e-6:
+            sd, _ = convex_signed_distance(pts[:, 1:], np.broadcast_to(quad, (len(pts), 4, 2)))
+            covered = sd < 0.03
+        return pts[~covered]
+
+    @staticmethod
+    def _hand_frame(
+        T_world_furniture: FloatArray, p_f: FloatArray, z_h: FloatArray, ref: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """World place point and ``T_world_hand`` for a hand at ``p_f`` (furniture frame)
+        approaching along ``z_h``, fingers closing along ``ref`` made orthogonal to it."""
+        x_h = ref - (ref @ z_h) * z_h
+        x_h /= np.linalg.norm(x_h)
+        T_furniture_hand = np.eye(4)
+        T_furniture_hand[:3, :3] = np.column_stack([x_h, np.cross(z_h, x_h), z_h])
+        T_furniture_hand[:3, 3] = p_f
+        T_world_hand = T_world_furniture @ T_furniture_hand
+        return T_world_hand[:3, 3].copy(), T_world_hand
+
+
+def _pulled_out(D: Pose) -> bool:
+    """Whether the board displacement ``D`` (furniture frame) moves the board out along its own
+    normal without turning (a drawer front): it pulls the furniture's interior with it."""
+    d = D[:3, 3]
+    return bool(
+        abs(D[0, 1]) < 1e-6 and abs(D[1, 0]) < 1e-6 and d[0] > 1e-3 and abs(d[1]) < 0.2 * d[0]
+    )
