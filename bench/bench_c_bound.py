@@ -100,9 +100,7 @@ def main() -> None:
     configs = {
         "planner": PlannerConfig(approach=False, store=False),
         "pinv": PlannerConfig(null_space=False, approach=False, store=False),
-        "pinv_front": PlannerConfig(
-            null_space=False, initial="front", approach=False, store=False
-        ),
+        "pinv_front": PlannerConfig(null_space=False, initial="front", approach=False, store=False),
     }
     rows = []
     for ki, kind in enumerate(KINDS):

@@ -46,8 +46,10 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
 
     print(f"## C fast vs exact, robot {robot.name}, {args.samples} exact error samples\n")
-    print("| set | poses | Spearman rho | same best pose / pair order | fast C per pose (ms) "
-          "| exact C per pose (ms) | median exact/fast |")
+    print(
+        "| set | poses | Spearman rho | same best pose / pair order | fast C per pose (ms) "
+        "| exact C per pose (ms) | median exact/fast |"
+    )
     print("|---|---|---|---|---|---|---|")
     print(random_postures_row(robot, fast, exact, rng, args.n))
     print(initial_poses_row(robot, fast, exact, args.seed, args.scenes))
@@ -75,8 +77,10 @@ def random_postures_row(
     keep = i != j
     agree = np.mean(np.sign(cf[i] - cf[j])[keep] == np.sign(ce[i] - ce[j])[keep])
     rho = spearmanr(cf, ce).statistic
-    return (f"| random postures | {len(th)} | {rho:.3f} | {100 * agree:.0f}% of 500 pairs | "
-            f"{tf * 1e3:.2f} | {te * 1e3:.1f} | {np.median(ce / cf):.2f} |")
+    return (
+        f"| random postures | {len(th)} | {rho:.3f} | {100 * agree:.0f}% of 500 pairs | "
+        f"{tf * 1e3:.2f} | {te * 1e3:.1f} | {np.median(ce / cf):.2f} |"
+    )
 
 
 def initial_poses_row(
@@ -96,8 +100,9 @@ def initial_poses_row(
             pl = Planner(robot, sc.world_map)
             task = pl.task(sc.model, sc.T_world_furniture)
             T_world_hand0 = task.hand_targets([0.0])[0]
-            cands = pl.initial_candidates(task, sc.q0, T_world_hand0, pl._obstacles(task),
-                                          task.board_quads([0.0])[0])
+            cands = pl.initial_candidates(
+                task, sc.q0, T_world_hand0, pl._obstacles(task), task.board_quads([0.0])[0]
+            )
             if len(cands) < 3:
                 continue
             th = np.array([c.q[3:] for c in cands])
@@ -109,9 +114,11 @@ def initial_poses_row(
             same += int(np.argmin(a) == np.argmin(b) or b[np.argmin(a)] <= 1.05 * b.min())
             n_poses += len(th)
             n_sc += 1
-    return (f"| initial handling poses, {n_sc} scenes | {n_poses} | {np.median(rhos):.3f} "
-            f"(median per scene) | {100 * same / max(n_sc, 1):.0f}% of scenes (within 5 % of "
-            f"exact best) | {np.mean(tfs) * 1e3:.2f} | {np.mean(tes) * 1e3:.1f} | - |")
+    return (
+        f"| initial handling poses, {n_sc} scenes | {n_poses} | {np.median(rhos):.3f} "
+        f"(median per scene) | {100 * same / max(n_sc, 1):.0f}% of scenes (within 5 % of "
+        f"exact best) | {np.mean(tfs) * 1e3:.2f} | {np.mean(tes) * 1e3:.1f} | - |"
+    )
 
 
 if __name__ == "__main__":

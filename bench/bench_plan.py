@@ -133,8 +133,7 @@ def run_scenes(
     configs = {
         "planner": PlannerConfig(),
         "pinv": PlannerConfig(null_space=False, approach=False, store=False),
-        "pinv_front": PlannerConfig(null_space=False, initial="front", approach=False,
-                                    store=False),
+        "pinv_front": PlannerConfig(null_space=False, initial="front", approach=False, store=False),
         "taught": PlannerConfig(
             null_space=False, follow="taught", initial="front", approach=False, store=False
         ),
@@ -240,8 +239,13 @@ def timing(robot: MobileManipulator, reps: int, exact_reps: int, seed: int) -> l
             )
             jobs.append((kind, mode, lambda pl=pl, args=args: pl.track(*args)))
         jobs.append(
-            (kind, "plan", lambda sc=sc: Planner(robot, sc.world_map).plan(
-                sc.model, sc.T_world_furniture, sc.q0))
+            (
+                kind,
+                "plan",
+                lambda sc=sc: Planner(robot, sc.world_map).plan(
+                    sc.model, sc.T_world_furniture, sc.q0
+                ),
+            )
         )
     times: dict[tuple[str, str], list[float]] = {(k, w): [] for k, w, _ in jobs}
     n_rep = {"fast": reps, "exact": exact_reps, "plan": max(1, reps)}

@@ -27,8 +27,11 @@ def kinds() -> dict[str, KindInfo]:
 
 
 #: names imported on first use: planning pulls in pinocchio, coal and the maps
-_LAZY = {"Plan": "imfurn.planning", "Planner": "imfurn.planning",
-         "PlannerConfig": "imfurn.planning"}
+_LAZY = {
+    "Plan": "imfurn.planning",
+    "Planner": "imfurn.planning",
+    "PlannerConfig": "imfurn.planning",
+}
 
 
 def __getattr__(name: str) -> object:

@@ -196,8 +196,9 @@ def read_model_file(cls: type[M], path: str | Path, what: str) -> M:
     except ValidationError as exc:
         err = exc.errors()[0]
         field = ".".join(str(p) for p in err["loc"]) or None
-        raise FormatError(f"not a valid {what}: {err['msg']}", source=str(path),
-                          field=field) from exc
+        raise FormatError(
+            f"not a valid {what}: {err['msg']}", source=str(path), field=field
+        ) from exc
     except RecursionError as exc:
         raise FormatError(f"not a valid {what}: nested too deeply", source=str(path)) from exc
 

@@ -133,8 +133,12 @@ def _show(value: object) -> str:
 
 def _name(furniture_id: object) -> str:
     """An id for a message: as it is when it is one line of text, else quoted and escaped."""
-    if isinstance(furniture_id, str) and furniture_id.strip() and len(furniture_id) <= 80 \
-            and not _bad_char(furniture_id, controls=True):
+    if (
+        isinstance(furniture_id, str)
+        and furniture_id.strip()
+        and len(furniture_id) <= 80
+        and not _bad_char(furniture_id, controls=True)
+    ):
         return furniture_id
     return _show(furniture_id)
 
@@ -144,13 +148,17 @@ def _bad_char(text: str, *, controls: bool) -> str | None:
     for i, ch in enumerate(text):
         code = ord(ch)
         if 0xDC80 <= code <= 0xDCFF:  # how Python keeps a byte that was not UTF-8
-            return (f"is not valid UTF-8 text: byte 0x{code - 0xDC00:02x} at character {i} "
-                    "(an argument or file name in another encoding?)")
+            return (
+                f"is not valid UTF-8 text: byte 0x{code - 0xDC00:02x} at character {i} "
+                "(an argument or file name in another encoding?)"
+            )
         if 0xD800 <= code <= 0xDFFF:
             return f"is not valid Unicode text: a lone surrogate U+{code:04X} at character {i}"
         if controls and unicodedata.category(ch) in ("Cc", "Zl", "Zp"):
-            return (f"contains the control character U+{code:04X} at character {i} "
-                    "(one line of printable text is allowed)")
+            return (
+                f"contains the control character U+{code:04X} at character {i} "
+                "(one line of printable text is allowed)"
+            )
     return None
 
 
@@ -158,8 +166,9 @@ def _check_text(value: object, field: str, max_len: int, *, controls: bool = Tru
     if not isinstance(value, str):
         raise InputError(f"must be a string, got {type(value).__name__}", field=field)
     if len(value) > max_len:
-        raise InputError(f"is {len(value)} characters long; at most {max_len} are allowed",
-                         field=field)
+        raise InputError(
+            f"is {len(value)} characters long; at most {max_len} are allowed", field=field
+        )
     problem = _bad_char(value, controls=controls)
     if problem:
         raise InputError(problem, field=field)
@@ -189,8 +198,9 @@ def check_version(version: object) -> int:
     InputError otherwise."""
     allowed = f"a version is a whole number from 1 to {MAX_VERSION}"
     if isinstance(version, bool) or not isinstance(version, numbers.Integral):
-        raise InputError(f"{allowed}, got {type(version).__name__} {_show(version)}",
-                         field="version")
+        raise InputError(
+            f"{allowed}, got {type(version).__name__} {_show(version)}", field="version"
+        )
     v = int(version)
     if not 1 <= v <= MAX_VERSION:
         raise InputError(f"{allowed}, got {_show(v)}", field="version")
@@ -208,8 +218,9 @@ def store_path(location: str | Path) -> Path:
                 source=text,
             )
         if not rest.startswith("/"):
-            raise InputError("an SQLite URL is sqlite:///relative or sqlite:////absolute",
-                             source=text)
+            raise InputError(
+                "an SQLite URL is sqlite:///relative or sqlite:////absolute", source=text
+            )
         return Path(rest[1:])
     return Path(text)
 
@@ -247,11 +258,13 @@ class ModelStore:
         try:
             self.timeout = float(timeout)
         except (TypeError, ValueError):
-            raise InputError(f"must be a number of seconds, got {timeout!r}",
-                             field="timeout") from None
+            raise InputError(
+                f"must be a number of seconds, got {timeout!r}", field="timeout"
+            ) from None
         if not (math.isfinite(self.timeout) and 0 <= self.timeout <= _MAX_TIMEOUT):
-            raise InputError(f"must be from 0 to {_MAX_TIMEOUT} seconds, got {timeout!r}",
-                             field="timeout")
+            raise InputError(
+                f"must be from 0 to {_MAX_TIMEOUT} seconds, got {timeout!r}", field="timeout"
+            )
         self.readonly = bool(readonly)
         # a URI, so that no character of the path is read as an SQLite URI parameter
         try:
@@ -292,8 +305,9 @@ class ModelStore:
             return False
         except NotADirectoryError:
             blocker = next(p for p in self.path.parents if p.exists() and not p.is_dir())
-            raise StoreError(f"{self.path}: cannot be a store: {blocker} is a file, not a "
-                             "folder") from None
+            raise StoreError(
+                f"{self.path}: cannot be a store: {blocker} is a file, not a folder"
+            ) from None
         except OSError as exc:
             raise StoreError(f"{self.path}: cannot open the store: {exc.strerror or exc}") from exc
         if stat.S_ISDIR(st.st_mode):
@@ -322,8 +336,9 @@ class ModelStore:
 
     def _open(self, mode: str) -> sqlite3.Connection:
         try:
-            con = sqlite3.connect(f"{self._uri}?mode={mode}", uri=True, timeout=self.timeout,
-                                  isolation_level=None)
+            con = sqlite3.connect(
+                f"{self._uri}?mode={mode}", uri=True, timeout=self.timeout, isolation_level=None
+            )
         except sqlite3.Error as exc:
             raise StoreError(f"{self.path}: {_reason(exc, self.timeout)}") from exc
         con.text_factory = _decode
@@ -400,8 +415,10 @@ class ModelStore:
             ).fetchone()[0]
             version = max(int(last or 0), 0) + 1
             if version > MAX_VERSION:
-                raise StoreError(f"{self.path}: furniture {_name(furniture_id)} has reached "
-                                 f"the largest version number {MAX_VERSION}")
+                raise StoreError(
+                    f"{self.path}: furniture {_name(furniture_id)} has reached "
+                    f"the largest version number {MAX_VERSION}"
+                )
             con.execute(
                 "INSERT INTO models VALUES (?, ?, ?, ?, ?, ?)",
                 (furniture_id, version, kind, created, note, text),
@@ -436,9 +453,12 @@ class ModelStore:
                     f"AND {_INT} ORDER BY version DESC LIMIT 1",
                     (furniture_id,),
                 ).fetchone()
-                damaged = row is None and con.execute(
-                    "SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1", (furniture_id,)
-                ).fetchone()
+                damaged = (
+                    row is None
+                    and con.execute(
+                        "SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1", (furniture_id,)
+                    ).fetchone()
+                )
             else:
                 row = con.execute(
                     "SELECT version, kind, model FROM models WHERE furniture_id = ? "
@@ -447,11 +467,16 @@ class ModelStore:
                 ).fetchone()
                 damaged = False
         if damaged:
-            raise StoreError(f"{self.path}: furniture {_name(furniture_id)} has only damaged "
-                             "versions (not whole numbers); see `imfurn store history`")
+            raise StoreError(
+                f"{self.path}: furniture {_name(furniture_id)} has only damaged "
+                "versions (not whole numbers); see `imfurn store history`"
+            )
         if row is None:
-            what = (_name(furniture_id) if version is None
-                    else f"{_name(furniture_id)} version {version}")
+            what = (
+                _name(furniture_id)
+                if version is None
+                else f"{_name(furniture_id)} version {version}"
+            )
             raise StoreError(f"{self.path}: no model of {what} (stored: {self._known()})")
         return self._model(furniture_id, *row)
 
@@ -460,8 +485,9 @@ class ModelStore:
         if version < 1:
             raise StoreError(f"{where} is damaged: versions start at 1")
         if not isinstance(text, str):
-            raise StoreError(f"{where} is damaged: the model column holds {_show(text)}, "
-                             "not JSON text")
+            raise StoreError(
+                f"{where} is damaged: the model column holds {_show(text)}, not JSON text"
+            )
         try:
             data = loads_json(text, "the model column", what="IM-model")
             model = IMModel.model_validate(data)
@@ -476,16 +502,22 @@ class ModelStore:
         except RecursionError as exc:
             raise StoreError(f"{where} is invalid: nested too deeply") from exc
         if kind != model.kind:
-            raise StoreError(f"{where} is damaged: its row says kind {_show(kind)}, "
-                             f"the model {_show(model.kind)}")
+            raise StoreError(
+                f"{where} is damaged: its row says kind {_show(kind)}, "
+                f"the model {_show(model.kind)}"
+            )
         return model
 
     def _known(self) -> str:
         """The ids of the store, for a message."""
         with self._connect() as con:
-            ids = [r[0] for r in con.execute(
-                "SELECT DISTINCT furniture_id FROM models ORDER BY furniture_id "
-                f"LIMIT {_MAX_SHOWN + 1}")]
+            ids = [
+                r[0]
+                for r in con.execute(
+                    "SELECT DISTINCT furniture_id FROM models ORDER BY furniture_id "
+                    f"LIMIT {_MAX_SHOWN + 1}"
+                )
+            ]
             count = con.execute("SELECT COUNT(DISTINCT furniture_id) FROM models").fetchone()[0]
         if not ids:
             return "none"
@@ -497,18 +529,24 @@ class ModelStore:
         fid, version, kind, created, note, model_type = row
         problems = [
             f"{name} is {_show(value)}, not text"
-            for name, value in (("furniture_id", fid), ("kind", kind), ("created", created),
-                                ("note", note))
+            for name, value in (
+                ("furniture_id", fid),
+                ("kind", kind),
+                ("created", created),
+                ("note", note),
+            )
             if not isinstance(value, str)
         ]
         if isinstance(version, bool) or not isinstance(version, int) or version < 1:
             problems.append(f"version is {_show(version)}, not a whole number from 1")
         if model_type != "text":
-            problems.append(f"the model is {'NULL' if model_type == 'null' else model_type}, "
-                            "not JSON text")
+            problems.append(
+                f"the model is {'NULL' if model_type == 'null' else model_type}, not JSON text"
+            )
         if problems:
-            return (f"furniture {_name(fid)} version {_show(version)} is damaged: "
-                    + "; ".join(problems))
+            return f"furniture {_name(fid)} version {_show(version)} is damaged: " + "; ".join(
+                problems
+            )
         return StoreEntry(fid, version, kind, created, note)
 
     def _entries(self, rows: list[tuple]) -> tuple[list[StoreEntry], list[str]]:
@@ -522,8 +560,11 @@ class ModelStore:
         entries, damaged = scanned
         if damaged:
             more = len(damaged) - _MAX_SHOWN
-            raise StoreError(f"{self.path}: " + "; ".join(damaged[:_MAX_SHOWN])
-                             + (f"; and {more} more damaged rows" if more > 0 else ""))
+            raise StoreError(
+                f"{self.path}: "
+                + "; ".join(damaged[:_MAX_SHOWN])
+                + (f"; and {more} more damaged rows" if more > 0 else "")
+            )
         return entries
 
     def scan(self, furniture_id: str | None = None) -> tuple[list[StoreEntry], list[str]]:
@@ -564,11 +605,14 @@ class ModelStore:
         if not isinstance(furniture_id, str) or _bad_char(furniture_id, controls=False):
             return False
         with self._connect() as con:
-            return con.execute("SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1",
-                               (furniture_id,)).fetchone() is not None
+            return (
+                con.execute(
+                    "SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1", (furniture_id,)
+                ).fetchone()
+                is not None
+            )
 
     def __len__(self) -> int:
         """How many furniture ids are stored."""
         with self._connect() as con:
-            return int(con.execute("SELECT COUNT(DISTINCT furniture_id) FROM models")
-                       .fetchone()[0])
+            return int(con.execute("SELECT COUNT(DISTINCT furniture_id) FROM models").fetchone()[0])

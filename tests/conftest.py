@@ -60,4 +60,3 @@ def copy(bundle: Path, tmp_path: Path) -> Path:
     out = tmp_path / "copy"
     shutil.copytree(bundle, out)
     return out
-

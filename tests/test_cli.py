@@ -24,16 +24,18 @@ def test_plugins_lists_the_built_in_kinds(capsys):
     code, out, _ = run(capsys, "plugins")
     assert code == 0
     for kind in ("drawer", "sliding_door", "rotating_door"):
-        assert any(line.startswith(kind) and line.rstrip().endswith("ok")
-                   for line in out.splitlines())
+        assert any(
+            line.startswith(kind) and line.rstrip().endswith("ok") for line in out.splitlines()
+        )
     code, out, _ = run(capsys, "plugins", "--json")
     assert {p["name"] for p in json.loads(out)} >= {"drawer", "rotating_door"}
 
 
 @pytest.mark.parametrize("kind", ["drawer", "sliding_door", "rotating_door"])
 def test_fit_track_on_the_shipped_examples(capsys, kind):
-    code, out, _ = run(capsys, "fit-track", str(REPO / "examples" / "tracks" / f"{kind}.csv"),
-                       "--json")
+    code, out, _ = run(
+        capsys, "fit-track", str(REPO / "examples" / "tracks" / f"{kind}.csv"), "--json"
+    )
     assert code == 0
     assert json.loads(out)["kind"] == kind
 

@@ -46,7 +46,10 @@ def test_a_third_party_kind_runs_through_the_demo(tmp_path) -> None:
     out = tmp_path / "report"
     proc = subprocess.run(
         [sys.executable, "-m", "imfurn.cli", "demo", "--kind", "flap", "--out", str(out)],
-        capture_output=True, text=True, env=env, timeout=300,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
     )
     assert proc.returncode in (0, 1), proc.stderr
     assert "| flap |" in proc.stdout
@@ -72,8 +75,10 @@ def test_the_report_escapes_what_comes_from_plugins_and_files(tmp_path) -> None:
 
     hostile = "<script>alert('x')</script> | a | b\n| c | d | e | f | g | h |"
     r = DemoResult(kind="drawer", stage="<b>plan</b>", reason=hostile)
-    r.files = {"teaching": str(tmp_path / "drawer" / "it's <img>.png"),
-               "model": str(tmp_path / "drawer" / 'm"odel.json')}
+    r.files = {
+        "teaching": str(tmp_path / "drawer" / "it's <img>.png"),
+        "model": str(tmp_path / "drawer" / 'm"odel.json'),
+    }
     page = _html([r], tmp_path, robot="<i>robot</i>", seed=0)
     assert "<script>" not in page and "<b>plan</b>" not in page and "<i>robot" not in page
     assert "&lt;script&gt;" in page and "&lt;i&gt;robot&lt;/i&gt;" in page

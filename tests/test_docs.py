@@ -20,8 +20,9 @@ DOCS = REPO / "docs"
 
 
 def hook_names() -> list[str]:
-    return [n for n, f in inspect.getmembers(hookspecs, inspect.isfunction)
-            if n.startswith("imfurn_")]
+    return [
+        n for n, f in inspect.getmembers(hookspecs, inspect.isfunction) if n.startswith("imfurn_")
+    ]
 
 
 def test_every_hook_is_documented_for_plugin_authors() -> None:
@@ -37,8 +38,15 @@ def test_every_hook_is_documented_for_plugin_authors() -> None:
 
 def test_every_page_of_the_site_exists() -> None:
     nav = re.findall(r":\s*([\w./-]+\.md)\s*$", (REPO / "mkdocs.yml").read_text(), re.M)
-    assert {"index.md", "quickstart.md", "concepts.md", "formats.md", "plugin-guide.md",
-            "api.md", "benchmarks.md"} <= set(nav)
+    assert {
+        "index.md",
+        "quickstart.md",
+        "concepts.md",
+        "formats.md",
+        "plugin-guide.md",
+        "api.md",
+        "benchmarks.md",
+    } <= set(nav)
     for page in nav:
         assert (DOCS / page).exists(), page
 
@@ -57,7 +65,9 @@ def test_public_names_and_commands_are_in_the_reference() -> None:
 def test_the_site_builds_strictly(tmp_path) -> None:
     out = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(tmp_path / "site")],
-        cwd=REPO, capture_output=True, text=True,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
     )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "site" / "index.html").exists()

@@ -75,8 +75,9 @@ def test_arm_link_in_the_carcass_is_caught(robot, col, case) -> None:
     F = sc.furniture
     centre = F.T_world_furniture[:2, 3] - 0.1 * F.T_world_furniture[:2, 0]
     bad.poses = [[*centre, q[2], *q[3:]]]
-    rep = execute(bad, F, robot, Map2D(), collision_model=col, include_approach=False,
-                  include_store=False)
+    rep = execute(
+        bad, F, robot, Map2D(), collision_model=col, include_approach=False, include_store=False
+    )
     assert rep.collisions == 1
     assert rep.min_link_distance < 0
     assert rep.first_collision is not None
@@ -86,14 +87,28 @@ def test_short_opening_and_limits(robot, col, case) -> None:
     sc, plan = case
     short = plan.model_copy(deep=True)
     short.poses = short.poses[: len(short.poses) // 2]
-    rep = execute(short, sc.furniture, robot, sc.world_map, check_links=False,
-                  include_approach=False, include_store=False)
+    rep = execute(
+        short,
+        sc.furniture,
+        robot,
+        sc.world_map,
+        check_links=False,
+        include_approach=False,
+        include_store=False,
+    )
     assert not rep.opening_ok
     assert any("reached" in r for r in rep.reasons)
     beyond = plan.model_copy(deep=True)
     beyond.poses[3][3] = robot.upper[0] + 0.1
-    rep = execute(beyond, sc.furniture, robot, sc.world_map, check_links=False,
-                  include_approach=False, include_store=False)
+    rep = execute(
+        beyond,
+        sc.furniture,
+        robot,
+        sc.world_map,
+        check_links=False,
+        include_approach=False,
+        include_store=False,
+    )
     assert not rep.limits_held
 
 

@@ -73,8 +73,11 @@ def test_bigger_errors_cost_more(robot: MobileManipulator) -> None:
 def test_trials_keep_the_hand_in_place(robot: MobileManipulator) -> None:
     """Fig. 7: after each trial platform motion the arm re-solves so the hand stays put."""
     # a well-conditioned posture (the linearised step of the fast mode is first order)
-    th = next(t for t in _postures(robot, 50, seed=5)
-              if np.linalg.svd(robot.arm_jacobian(t), compute_uv=False)[-1] > 0.05)
+    th = next(
+        t
+        for t in _postures(robot, 50, seed=5)
+        if np.linalg.svd(robot.arm_jacobian(t), compute_uv=False)[-1] > 0.05
+    )
     for mode in ("fast", "exact"):
         m = Manipulability(robot, ErrorModel(n_samples=6), mode=mode)
         res = m.trials(th)
@@ -103,8 +106,9 @@ def test_platform_term_points_downhill(robot: MobileManipulator) -> None:
             continue
         tested += 1
         # re-solve the arm after the platform motion m and compare C
-        sub = Manipulability(robot, mode="fast", trial_step=(abs(mvec[0]) + 1e-9,
-                                                             abs(mvec[1]) + 1e-9))
+        sub = Manipulability(
+            robot, mode="fast", trial_step=(abs(mvec[0]) + 1e-9, abs(mvec[1]) + 1e-9)
+        )
         T_base_newbase = sub._motion_pose(mvec)
         T_base_hand = robot.hand_pose_base(t)
         q, ok, _ = robot.ik(

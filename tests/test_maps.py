@@ -26,8 +26,10 @@ def test_polygon_signed_distance_and_gradient() -> None:
     # finite differences agree with the gradient outside
     p = np.array([1.7, 1.3])
     eps = 1e-6
-    fd = [(m.signed_distance(p + e) - m.signed_distance(p - e)) / (2 * eps)
-          for e in (np.array([eps, 0]), np.array([0, eps]))]
+    fd = [
+        (m.signed_distance(p + e) - m.signed_distance(p - e)) / (2 * eps)
+        for e in (np.array([eps, 0]), np.array([0, eps]))
+    ]
     np.testing.assert_allclose(fd, m.distance_and_gradient(p)[1], atol=1e-6)
 
 

@@ -143,12 +143,15 @@ def _mirrored(T: list) -> list:
     return A.tolist()
 
 
-@pytest.mark.parametrize("bad", [
-    lambda T: _scaled(T, 2.0),
-    lambda T: _bottom(T, [0.0, 0.0, 1.0, 1.0]),
-    lambda T: _bottom(T, [0.0, 0.0, 0.0, 2.0]),
-    _mirrored,
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        lambda T: _scaled(T, 2.0),
+        lambda T: _bottom(T, [0.0, 0.0, 1.0, 1.0]),
+        lambda T: _bottom(T, [0.0, 0.0, 0.0, 2.0]),
+        _mirrored,
+    ],
+)
 def test_a_grasp_pose_that_is_not_rigid_is_refused(models, tmp_path, bad) -> None:
     data = copy.deepcopy(models["drawer"])
     data["grasp"]["T_furniture_hand"] = bad(data["grasp"]["T_furniture_hand"])
@@ -199,11 +202,15 @@ def test_board_numbers_are_finite_and_bounded(models, tmp_path) -> None:
         ({"corners": cand["corners"][:3]}, "board.candidates.0.corners"),
         ({"score": math.nan}, "board.candidates.0.score"),
         ({"match": math.inf}, "board.candidates.0.match"),
-        ({"predicted_corners": [[0, 0], [1, 1], [math.nan, 0], [2, 2]]},
-         "board.candidates.0.predicted_corners"),
+        (
+            {"predicted_corners": [[0, 0], [1, 1], [math.nan, 0], [2, 2]]},
+            "board.candidates.0.predicted_corners",
+        ),
         ({"image_corners": [[0, 0], [1, 1]]}, "board.candidates.0.image_corners"),
-        ({"image_corners": [[0, 0], [1, 1], [1e300, 0], [2, 2]]},
-         "board.candidates.0.image_corners"),
+        (
+            {"image_corners": [[0, 0], [1, 1], [1e300, 0], [2, 2]]},
+            "board.candidates.0.image_corners",
+        ),
     ]:
         data = copy.deepcopy(models["drawer"])
         data["board"]["candidates"] = [{**cand, **update}]
@@ -273,7 +280,10 @@ def test_show_refuses_an_unwritable_out_and_leaves_nothing_behind(models, tmp_pa
     assert main(["show", str(path), "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "fig", "figures", "model.json", "plain.txt"
+        "fig",
+        "figures",
+        "model.json",
+        "plain.txt",
     ]
 
 

@@ -16,9 +16,19 @@ from .helpers import schema_semantics
 
 
 def _art(**kw):
-    base = dict(kind="drawer", joint_type="prismatic", axis=[2, 0, 0], origin=[0, 0, 0],
-                q_range=(0, 0.3), rms=0.001, n_samples=10, n_inliers=9, log_likelihood=1.0,
-                n_params=3, bic=0.0)
+    base = dict(
+        kind="drawer",
+        joint_type="prismatic",
+        axis=[2, 0, 0],
+        origin=[0, 0, 0],
+        q_range=(0, 0.3),
+        rms=0.001,
+        n_samples=10,
+        n_inliers=9,
+        log_likelihood=1.0,
+        n_params=3,
+        bic=0.0,
+    )
     return Articulation(**{**base, **kw})
 
 
@@ -67,8 +77,7 @@ def test_teach_log_names_the_bad_sample():
 
 
 def test_phases_labels():
-    p = Phases(approach=(0, 2), insert=(2, 3), handle=(3, 6), release=(6, 7),
-               **{"return": (7, 9)})
+    p = Phases(approach=(0, 2), insert=(2, 3), handle=(3, 6), release=(6, 7), **{"return": (7, 9)})
     assert p.labels().tolist() == [0, 0, 1, 2, 2, 2, 3, 4, 4]
     assert json.loads(p.model_dump_json(by_alias=True))["return"] == [7, 9]
 

@@ -24,8 +24,7 @@ def robot() -> MobileManipulator:
 
 @pytest.fixture(scope="module")
 def scenes(robot: MobileManipulator) -> dict[str, PlanningScene]:
-    return {k: random_scene(k, np.random.default_rng([7, i]), robot) for i, k in
-            enumerate(KINDS)}
+    return {k: random_scene(k, np.random.default_rng([7, i]), robot) for i, k in enumerate(KINDS)}
 
 
 @pytest.fixture(scope="module")
@@ -69,10 +68,15 @@ def test_clearance_and_limits_recomputed(
     sc, plan = scenes[kind], plans[kind]
     Q = plan.q
     d_map = sc.world_map.signed_distance(Q[:, :2]) - robot.footprint_radius
-    moving = np.array([
-        convex_signed_distance(q[None, :2], sc.furniture.footprint_world(s)[1][None])[0][0]
-        for q, s in zip(Q, plan.openings, strict=True)
-    ]) - robot.footprint_radius
+    moving = (
+        np.array(
+            [
+                convex_signed_distance(q[None, :2], sc.furniture.footprint_world(s)[1][None])[0][0]
+                for q, s in zip(Q, plan.openings, strict=True)
+            ]
+        )
+        - robot.footprint_radius
+    )
     assert np.min(np.minimum(d_map, moving)) >= 0.03 - 1e-6
     assert np.min(plan.clearance) >= 0.03 - 1e-9
     assert plan.limits_held
@@ -108,15 +112,18 @@ def test_null_space_terms_lower_c_and_keep_clearance(
         base = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False))
         full = base.plan(sc.model, sc.T_world_furniture, sc.q0)
         assert full.success, full.reason
-        no_m = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
-                                                          use_m=False))
+        no_m = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False, use_m=False))
         p2 = no_m.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
-        neither = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
-                                                             use_m=False, carry_gain=0.0))
+        neither = Planner(
+            robot,
+            sc.world_map,
+            PlannerConfig(approach=False, store=False, use_m=False, carry_gain=0.0),
+        )
         p4 = neither.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
         C_neither.append(p4.mean_manipulability)
-        pinv = Planner(robot, sc.world_map, PlannerConfig(approach=False, store=False,
-                                                          null_space=False))
+        pinv = Planner(
+            robot, sc.world_map, PlannerConfig(approach=False, store=False, null_space=False)
+        )
         p3 = pinv.plan(sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init)
         C_full.append(full.mean_manipulability)
         C_no_m.append(p2.mean_manipulability)
@@ -200,9 +207,7 @@ def test_known_boxes_of_a_drawer_and_a_door(scenes: dict) -> None:
     names = {}
     for kind in ("drawer", "rotating_door"):
         sc = scenes[kind]
-        task = Planner(MobileManipulator(bundled_robot_spec())).task(
-            sc.model, sc.T_world_furniture
-        )
+        task = Planner(MobileManipulator(bundled_robot_spec())).task(sc.model, sc.T_world_furniture)
         lo, hi = sc.model.articulation.q_range
         boxes = task.known_boxes(hi)
         names[kind] = {b[0] for b in boxes}
@@ -297,8 +302,9 @@ def test_footprints_match_convex_signed_distance() -> None:
     for _ in range(50):
         L = int(rng.integers(1, 8))
         th = rng.uniform(-math.pi, math.pi, L)
-        R = np.stack([np.stack([np.cos(th), -np.sin(th)], -1),
-                      np.stack([np.sin(th), np.cos(th)], -1)], -2)
+        R = np.stack(
+            [np.stack([np.cos(th), -np.sin(th)], -1), np.stack([np.sin(th), np.cos(th)], -1)], -2
+        )
         Q = np.einsum("lij,kj->lki", R, rect) * rng.uniform(0.2, 1.0, (L, 1, 1))
         Q += rng.normal(size=(L, 1, 2))
         if rng.uniform() < 0.5:
@@ -330,13 +336,13 @@ def test_carry_prediction_slip_and_clearance(robot: MobileManipulator, scenes: d
     travel = float(np.linalg.norm(path[-1][:2, 3] - path[0][:2, 3]))
     assert slip[0] < 1e-6
     assert slip[1] == pytest.approx(travel, rel=1e-3)
-    c0 = float(pl.clearance(pl._obstacles(task), np.r_[bases[0], robot.neutral_arm()][None],
-                            quads[:1])[0])
+    c0 = float(
+        pl.clearance(pl._obstacles(task), np.r_[bases[0], robot.neutral_arm()][None], quads[:1])[0]
+    )
     assert clear[0] <= c0 + 1e-9 and clear[0] > 0.0
 
 
-def test_carried_pose_term_holds_the_door_posture(robot: MobileManipulator,
-                                                   scenes: dict) -> None:
+def test_carried_pose_term_holds_the_door_posture(robot: MobileManipulator, scenes: dict) -> None:
     """g pulls the base along with the door: the arm's posture (and so C) drifts less than
     without it, from the same initial pose."""
     sc = scenes["rotating_door"]
@@ -346,6 +352,8 @@ def test_carried_pose_term_holds_the_door_posture(robot: MobileManipulator,
     off = Planner(robot, sc.world_map, cfg.model_copy(update={"carry_gain": 0.0})).plan(
         sc.model, sc.T_world_furniture, sc.q0, q_init=full.q_init
     )
-    drift = [float(np.max(np.linalg.norm(np.asarray(p.poses)[:, 3:] - np.asarray(p.q_init)[3:],
-                                         axis=1))) for p in (full, off)]
+    drift = [
+        float(np.max(np.linalg.norm(np.asarray(p.poses)[:, 3:] - np.asarray(p.q_init)[3:], axis=1)))
+        for p in (full, off)
+    ]
     assert drift[0] < drift[1], drift

@@ -27,10 +27,18 @@ def model_file(tmp_path_factory) -> tuple:
 def test_plan_command_writes_plan_and_picture(model_file, tmp_path, capsys) -> None:
     path, sc = model_file
     out = tmp_path / "plan.json"
-    rc = main([
-        "plan", str(path), "--furniture-pose", "1.0,-0.5,0.4", "--out", str(out),
-        "--start", "2.6,-0.2,3.0",
-    ])
+    rc = main(
+        [
+            "plan",
+            str(path),
+            "--furniture-pose",
+            "1.0,-0.5,0.4",
+            "--out",
+            str(out),
+            "--start",
+            "2.6,-0.2,3.0",
+        ]
+    )
     text = capsys.readouterr().out
     assert rc == 0, text
     plan = Plan.load(out)
@@ -51,8 +59,22 @@ def test_plan_command_with_map_failing_plan_exits_1(model_file, tmp_path, capsys
     mp = tmp_path / "map.json"
     m.save(mp)
     out = tmp_path / "plan.json"
-    rc = main(["plan", str(path), "--furniture-pose", "1.0,0.0,0.0", "--map", str(mp),
-               "--out", str(out), "--start", "3.0,0.0,0.0", "--figure", "none"])
+    rc = main(
+        [
+            "plan",
+            str(path),
+            "--furniture-pose",
+            "1.0,0.0,0.0",
+            "--map",
+            str(mp),
+            "--out",
+            str(out),
+            "--start",
+            "3.0,0.0,0.0",
+            "--figure",
+            "none",
+        ]
+    )
     text = capsys.readouterr().out
     assert rc == 1
     assert "FAILED" in text and "board would run into an obstacle" in text
@@ -81,8 +103,16 @@ def test_bad_model_file(tmp_path, capsys) -> None:
     assert rc == 2
     err = capsys.readouterr().err
     assert "model.json" in err
-    rc = main(["plan", str(tmp_path / "missing.json"), "--furniture-pose", "0,0,0",
-               "--out", str(tmp_path / "p.json")])
+    rc = main(
+        [
+            "plan",
+            str(tmp_path / "missing.json"),
+            "--furniture-pose",
+            "0,0,0",
+            "--out",
+            str(tmp_path / "p.json"),
+        ]
+    )
     assert rc == 2
 
 

@@ -93,9 +93,7 @@ def test_robot_without_a_base(scene: PlanningScene) -> None:
     _check_failed(plan, "initial_pose", "no mobile base")
 
 
-def test_robot_without_a_base_within_reach(
-    robot: MobileManipulator, scene: PlanningScene
-) -> None:
+def test_robot_without_a_base_within_reach(robot: MobileManipulator, scene: PlanningScene) -> None:
     """A fixed-base arm standing where the mobile robot would start handling can open it only
     as far as its arm reaches: success or a failed Plan at the opening, never a crash."""
     full = Planner(robot, scene.world_map, PlannerConfig(store=False, approach=False)).plan(
@@ -130,8 +128,9 @@ def test_bad_inputs_raise_input_error(
     args = {"furniture": scene.T_world_furniture, "q0": scene.q0, "target": None}
     args.update(kwargs)
     with pytest.raises(InputError) as exc:
-        Planner(robot, scene.world_map).plan(scene.model, args["furniture"], args["q0"],
-                                             args["target"])
+        Planner(robot, scene.world_map).plan(
+            scene.model, args["furniture"], args["q0"], args["target"]
+        )
     assert field in str(exc.value)
 
 

@@ -217,8 +217,10 @@ def test_names_unknown_to_the_urdf_are_robot_errors(
         ({"footprint_radius": float("nan")}, "footprint_radius"),
         ({"locked_joints": {"laser_tilt_joint": float("nan")}}, "locked_joints"),
         ({"home": {"arm_joint_1": float("inf")}}, "home"),
-        ({"extra_frames": {"tcp": {"parent": "hand", "xyz": [0, 0, float("nan")]}}},
-         "extra_frames"),
+        (
+            {"extra_frames": {"tcp": {"parent": "hand", "xyz": [0, 0, float("nan")]}}},
+            "extra_frames",
+        ),
         ({"arm_joints": []}, "arm_joints"),
         ({"arm_joints": ["arm_joint_1", "arm_joint_1"]}, "arm_joints"),
         ({"joint_limits": {"arm_joint_1": [1.0, -1.0]}}, "joint_limits"),

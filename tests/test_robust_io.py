@@ -173,10 +173,12 @@ def test_the_number_of_scan_points_is_bounded(copy, monkeypatch) -> None:
 
 @pytest.mark.parametrize(
     "header",
-    [b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000000\n"
-     b"property float x\nproperty float y\nproperty float z\nend_header\n",
-     b"ply\nformat ascii 1.0\nelement face 3\nend_header\n",
-     b"not a ply file at all"],
+    [
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000000\n"
+        b"property float x\nproperty float y\nproperty float z\nend_header\n",
+        b"ply\nformat ascii 1.0\nelement face 3\nend_header\n",
+        b"not a ply file at all",
+    ],
     ids=["huge", "no-vertices", "junk"],
 )
 def test_a_ply_scan_header_is_checked(copy, header) -> None:
@@ -195,8 +197,11 @@ def test_a_ply_scan_loads(session, tmp_path) -> None:
 
 @pytest.mark.parametrize(
     ("w", "h", "match"),
-    [(20_000, 20_000, "400000000 pixels"), (12_000, 12_000, "12000x12000"),
-     (4000, 3000, "4000x3000 pixels but the camera intrinsics")],
+    [
+        (20_000, 20_000, "400000000 pixels"),
+        (12_000, 12_000, "12000x12000"),
+        (4000, 3000, "4000x3000 pixels but the camera intrinsics"),
+    ],
     ids=["bomb", "too-many-pixels", "not-the-intrinsics"],
 )
 def test_a_large_png_is_refused_before_it_is_decoded(copy, monkeypatch, w, h, match) -> None:
@@ -221,8 +226,14 @@ def test_missing_camera_intrinsics_have_no_default(copy, key) -> None:
 
 
 @pytest.mark.parametrize(
-    ("key", "value"), [("cx", float("nan")), ("cy", float("inf")), ("fx", float("inf")),
-                       ("fy", float("nan")), ("fx", "525")]
+    ("key", "value"),
+    [
+        ("cx", float("nan")),
+        ("cy", float("inf")),
+        ("fx", float("inf")),
+        ("fy", float("nan")),
+        ("fx", "525"),
+    ],
 )
 def test_non_finite_camera_intrinsics(copy, key, value) -> None:
     edit_manifest(copy, lambda d: d["camera"].update({key: value}))
@@ -272,8 +283,7 @@ def test_a_300_character_capture_file(copy) -> None:
 
 @pytest.mark.parametrize("name", ["c" * 300, "a.b", "side view", ""])
 def test_capture_names_are_safe(copy, name) -> None:
-    edit_manifest(copy, lambda d: d["captures"].update({name: {"file": "before.png",
-                                                               "sample": 0}}))
+    edit_manifest(copy, lambda d: d["captures"].update({name: {"file": "before.png", "sample": 0}}))
     err = load_error(copy)
     assert err.field == "captures" and "capture name" in str(err)
 
@@ -287,7 +297,10 @@ def test_two_captures_in_one_file(copy) -> None:
 def test_create_refuses_scan_points_that_are_not_points(session, points) -> None:
     with pytest.raises(InputError) as exc:
         TeachSession.create(
-            log=session.log, camera=session.camera, before=session.before, after=session.after,
+            log=session.log,
+            camera=session.camera,
+            before=session.before,
+            after=session.after,
             scan_points=points,
         )
     assert exc.value.field == "scan_points"
@@ -298,8 +311,13 @@ def test_create_refuses_a_negative_gripper_opening(session) -> None:
     samples[3] = samples[3].model_copy(update={"gripper": -0.5})
     log = session.log.model_copy(update={"samples": samples})
     with pytest.raises(InputError) as exc:
-        TeachSession.create(log=log, camera=session.camera, before=session.before,
-                            after=session.after, scan_points=session.scan_points)
+        TeachSession.create(
+            log=log,
+            camera=session.camera,
+            before=session.before,
+            after=session.after,
+            scan_points=session.scan_points,
+        )
     assert (exc.value.field, exc.value.index) == ("log.samples.gripper", 3)
 
 
@@ -326,9 +344,12 @@ def test_metadata_that_would_not_load_back_is_refused_before_writing(
 
 def test_writing_where_a_file_is_in_the_way(session, tmp_path) -> None:
     (tmp_path / "file").write_text("keep me")
-    for target, overwrite in [(tmp_path / "file", False), (tmp_path / "file", True),
-                              (tmp_path / "file" / "bundle", False),
-                              (tmp_path / "file" / "a" / "bundle", True)]:
+    for target, overwrite in [
+        (tmp_path / "file", False),
+        (tmp_path / "file", True),
+        (tmp_path / "file" / "bundle", False),
+        (tmp_path / "file" / "a" / "bundle", True),
+    ]:
         with pytest.raises(OutputError, match="file"):
             session.save(target, overwrite=overwrite)
     assert [p.name for p in tmp_path.iterdir()] == ["file"]
@@ -385,8 +406,11 @@ def test_cli_simulate_refuses_bad_seeds(tmp_path, capsys, seed) -> None:
 def test_cli_simulate_checks_its_target_first(tmp_path, capsys, monkeypatch) -> None:
     import imfurn.sim
 
-    monkeypatch.setattr(imfurn.sim, "simulate_session",
-                        lambda *a, **k: pytest.fail("simulated before checking --out"))
+    monkeypatch.setattr(
+        imfurn.sim,
+        "simulate_session",
+        lambda *a, **k: pytest.fail("simulated before checking --out"),
+    )
     (tmp_path / "file").write_text("x")
     assert main(["simulate", "drawer", "--out", str(tmp_path / "file" / "s")]) == 2
     assert "is a file" in capsys.readouterr().err
@@ -400,8 +424,11 @@ def test_cli_simulate_checks_its_target_first(tmp_path, capsys, monkeypatch) -> 
 def test_cli_model_checks_its_output_first(copy, tmp_path, capsys, monkeypatch) -> None:
     import imfurn.model.build
 
-    monkeypatch.setattr(imfurn.model.build, "build_model",
-                        lambda *a, **k: pytest.fail("modelled before checking --out"))
+    monkeypatch.setattr(
+        imfurn.model.build,
+        "build_model",
+        lambda *a, **k: pytest.fail("modelled before checking --out"),
+    )
     (tmp_path / "file").write_text("x")
     assert main(["model", str(copy), "--out", str(tmp_path / "file" / "m.json")]) == 2
     assert "is a file" in capsys.readouterr().err

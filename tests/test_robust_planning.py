@@ -67,7 +67,11 @@ def run_limited(code: str, *, gib: int = 3, timeout: float = 240) -> subprocess.
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     return subprocess.run(
         [sys.executable, "-c", head + textwrap.dedent(code)],
-        capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO,
+        env=env,
     )
 
 
@@ -200,18 +204,25 @@ def test_indexed_query_gives_the_dense_answers() -> None:
     rng = np.random.default_rng(0)
     for _ in range(3):
         polys = [
-            _star(rng, rng.uniform(-5, 5, 2), 0.1, float(rng.uniform(0.2, 3)),
-                  int(rng.integers(3, 200)))
+            _star(
+                rng,
+                rng.uniform(-5, 5, 2),
+                0.1,
+                float(rng.uniform(0.2, 3)),
+                int(rng.integers(3, 200)),
+            )
             for _ in range(int(rng.integers(2, 30)))
         ]
         polys.append(_star(rng, np.zeros(2), 0.5, 6.0, 700))  # around many of the others
         V = np.concatenate(polys)
-        P = np.concatenate([
-            rng.uniform(-8, 8, (1500, 2)),
-            V[rng.integers(0, len(V), 200)],
-            0.5 * (V[:-1] + V[1:])[rng.integers(0, len(V) - 1, 200)],
-            np.round(rng.uniform(-6, 6, (200, 2)), 1),
-        ])
+        P = np.concatenate(
+            [
+                rng.uniform(-8, 8, (1500, 2)),
+                V[rng.integers(0, len(V), 200)],
+                0.5 * (V[:-1] + V[1:])[rng.integers(0, len(V) - 1, 200)],
+                np.round(rng.uniform(-6, 6, (200, 2)), 1),
+            ]
+        )
         edges = map_edges.Edges(polys)
         assert len(edges.a) > map_edges.DENSE_EDGES
         sd0, near0 = edges._query_dense(P)
@@ -301,8 +312,16 @@ def test_far_start_is_refused_by_the_planner(
 
 
 def test_far_furniture_is_refused(model_file: Path, tmp_path: Path, capsys) -> None:
-    rc = main(["plan", str(model_file), "--furniture-pose", "1e300,0,0",
-               "--out", str(tmp_path / "p.json")])
+    rc = main(
+        [
+            "plan",
+            str(model_file),
+            "--furniture-pose",
+            "1e300,0,0",
+            "--out",
+            str(tmp_path / "p.json"),
+        ]
+    )
     assert rc == 2
     assert "--furniture-pose" in capsys.readouterr().err
     assert not (tmp_path / "p.json").exists()
@@ -424,8 +443,9 @@ def test_unknown_figure_format_is_refused_before_planning(
 ) -> None:
     """`--figure plan.xyz` failed in matplotlib after the plan JSON was written."""
     out = tmp_path / "p.json"
-    rc = main(["plan", str(model_file), *POSE, "--out", str(out),
-               "--figure", str(tmp_path / "plan.xyz")])
+    rc = main(
+        ["plan", str(model_file), *POSE, "--out", str(out), "--figure", str(tmp_path / "plan.xyz")]
+    )
     assert rc == 2
     err = capsys.readouterr().err
     assert "--figure" in err and ".xyz" in err and ".png" in err
@@ -437,8 +457,9 @@ def test_unknown_figure_format_is_refused_before_planning(
 
 @pytest.mark.parametrize("value", ["1e300", "nan", "-1", "0", "inf", "5"])
 def test_bad_opening_is_refused(model_file: Path, tmp_path: Path, capsys, value: str) -> None:
-    rc = main(["plan", str(model_file), *POSE, "--opening", value,
-               "--out", str(tmp_path / "p.json")])
+    rc = main(
+        ["plan", str(model_file), *POSE, "--opening", value, "--out", str(tmp_path / "p.json")]
+    )
     assert rc == 2
     err = capsys.readouterr().err
     assert "--opening" in err and "Traceback" not in err
@@ -450,9 +471,7 @@ def test_bad_target_names_the_range(
     robot: MobileManipulator, scene: PlanningScene, target: float
 ) -> None:
     with pytest.raises(InputError) as exc:
-        Planner(robot, scene.world_map).plan(
-            scene.model, scene.T_world_furniture, scene.q0, target
-        )
+        Planner(robot, scene.world_map).plan(scene.model, scene.T_world_furniture, scene.q0, target)
     text = str(exc.value)
     assert "'target'" in text and "(0, 3] m" in text and "prismatic" in text
 
@@ -467,26 +486,50 @@ def test_revolute_target_range(robot: MobileManipulator) -> None:
 @pytest.mark.parametrize(
     ("doc", "field", "words"),
     [
-        ({"obstacles": [{"polygon": SQUARE},
-                        {"polygon": [[0, 0], [4, 0], [4, 2], [1, -1], [0, 2]]}]},
-         "obstacles.1.polygon", "crosses"),
-        ({"obstacles": [{"polygon": [[0, 0], [1, 0], [0.5, 0.5], [1, 1], [0, 1], [0.5, 0.5]]}]},
-         "obstacles.0.polygon", "touches"),
-        ({"obstacles": [{"polygon": [[0, 0], [2, 0], [2, 1], [3, 1], [2, 1], [0, 1]]}]},
-         "obstacles.0.polygon", "crosses or touches"),
+        (
+            {
+                "obstacles": [
+                    {"polygon": SQUARE},
+                    {"polygon": [[0, 0], [4, 0], [4, 2], [1, -1], [0, 2]]},
+                ]
+            },
+            "obstacles.1.polygon",
+            "crosses",
+        ),
+        (
+            {"obstacles": [{"polygon": [[0, 0], [1, 0], [0.5, 0.5], [1, 1], [0, 1], [0.5, 0.5]]}]},
+            "obstacles.0.polygon",
+            "touches",
+        ),
+        (
+            {"obstacles": [{"polygon": [[0, 0], [2, 0], [2, 1], [3, 1], [2, 1], [0, 1]]}]},
+            "obstacles.0.polygon",
+            "crosses or touches",
+        ),
         ({"obstacles": [{"polygon": SQUARE, "height": 1e999}]}, "obstacles.0.height", "finite"),
         ({"obstacles": [{"polygon": SQUARE, "height": 0}]}, "obstacles.0.height", "greater"),
-        ({"obstacles": [{"polygon": [[0, 0], [1e300, 0], [0, 1e300]]}]},
-         "obstacles.0.polygon", "within"),
-        ({"grid": {"origin": [0, 0], "resolution": 1e999, "rows": ["."]}},
-         "grid.resolution", "finite"),
-        ({"grid": {"origin": [0, 0], "resolution": 0, "rows": ["."]}},
-         "grid.resolution", "greater"),
+        (
+            {"obstacles": [{"polygon": [[0, 0], [1e300, 0], [0, 1e300]]}]},
+            "obstacles.0.polygon",
+            "within",
+        ),
+        (
+            {"grid": {"origin": [0, 0], "resolution": 1e999, "rows": ["."]}},
+            "grid.resolution",
+            "finite",
+        ),
+        (
+            {"grid": {"origin": [0, 0], "resolution": 0, "rows": ["."]}},
+            "grid.resolution",
+            "greater",
+        ),
         ({"grid": {"origin": [0, 0], "resolution": 1e300, "rows": [".#"]}}, "grid", "beyond"),
-        ({"grid": {"origin": [0, 0], "resolution": 0.1, "rows": [".", ".."]}},
-         "grid.rows", "same"),
-        ({"grid": {"origin": [0, 0], "resolution": 0.1, "data": [[0], [0, 1]]}},
-         "grid.data", "rectangular"),
+        ({"grid": {"origin": [0, 0], "resolution": 0.1, "rows": [".", ".."]}}, "grid.rows", "same"),
+        (
+            {"grid": {"origin": [0, 0], "resolution": 0.1, "data": [[0], [0, 1]]}},
+            "grid.data",
+            "rectangular",
+        ),
     ],
 )
 def test_bad_map_content_is_refused_at_load(tmp_path: Path, doc, field: str, words: str) -> None:
@@ -509,9 +552,13 @@ def test_self_intersecting_polygon_in_python() -> None:
         Map2D([SQUARE], heights=[math.inf])
     assert "heights[0]" in str(exc.value)
     # simple polygons stay fine: concave, repeated vertices, a closed ring, collinear points
-    Map2D([[[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]],
-           [[0, 0], [1, 0], [1, 0], [1, 1], [0, 1], [0, 0]],
-           [[0, 0], [1, 0], [2, 0], [2, 1], [0, 1]]])
+    Map2D(
+        [
+            [[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]],
+            [[0, 0], [1, 0], [1, 0], [1, 1], [0, 1], [0, 0]],
+            [[0, 0], [1, 0], [2, 0], [2, 1], [0, 1]],
+        ]
+    )
 
 
 def test_large_simple_polygons_pass_the_check_quickly() -> None:
@@ -655,7 +702,8 @@ def test_read_only_folder_for_map_and_figure(
             scene.world_map.save(ro / "map.json")
         plan = Plan.model_validate_json(
             Planner(robot, scene.world_map, PlannerConfig(store=False, approach=False))
-            .plan(scene.model, scene.T_world_furniture, scene.q0).model_dump_json()
+            .plan(scene.model, scene.T_world_furniture, scene.q0)
+            .model_dump_json()
         )
         with pytest.raises(OutputError):
             plan_figure(plan, scene.model, ro / "p.png")

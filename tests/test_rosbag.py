@@ -52,7 +52,7 @@ def write_bag(
 
     robot = session.manipulator()
     laser = robot.spec.laser_frame
-    with (Writer1(path) if ros1 else Writer(path, version=9)) as w:
+    with Writer1(path) if ros1 else Writer(path, version=9) as w:
         c = {
             name: w.add_connection(topic, mtype, typestore=ts)
             for name, topic, mtype in [
@@ -72,53 +72,111 @@ def write_bag(
                 ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
                 w.write(c[name], int(t * 1e9), ser(msg, msg.__msgtype__))
 
-        P, Q, Tw = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"], T[
-            "geometry_msgs/msg/Twist"]
+        P, Q, Tw = (
+            T["geometry_msgs/msg/Point"],
+            T["geometry_msgs/msg/Quaternion"],
+            T["geometry_msgs/msg/Twist"],
+        )
         V = T["geometry_msgs/msg/Vector3"]
         for i, s in enumerate(session.log.samples):
             t = START + s.t
             names = list(s.joints) + ["gripper_finger"]
             pos = np.array(list(s.joints.values()) + [s.gripper], dtype=np.float64)
-            put("js", t, T["sensor_msgs/msg/JointState"](header=header(t), name=names,
-                position=pos, velocity=np.zeros(0), effort=np.zeros(0)), i)
+            put(
+                "js",
+                t,
+                T["sensor_msgs/msg/JointState"](
+                    header=header(t),
+                    name=names,
+                    position=pos,
+                    velocity=np.zeros(0),
+                    effort=np.zeros(0),
+                ),
+                i,
+            )
             pose = T["geometry_msgs/msg/Pose"](
                 position=P(x=s.x, y=s.y, z=0.0),
-                orientation=Q(x=0.0, y=0.0, z=np.sin(s.phi / 2), w=np.cos(s.phi / 2)))
-            put("odom", t, T["nav_msgs/msg/Odometry"](
-                header=header(t, "odom"), child_frame_id="base",
-                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
-                                                              covariance=np.zeros(36)),
-                twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=Tw(linear=V(x=0.0, y=0.0, z=0.0), angular=V(x=0.0, y=0.0, z=0.0)),
-                    covariance=np.zeros(36))))
+                orientation=Q(x=0.0, y=0.0, z=np.sin(s.phi / 2), w=np.cos(s.phi / 2)),
+            )
+            put(
+                "odom",
+                t,
+                T["nav_msgs/msg/Odometry"](
+                    header=header(t, "odom"),
+                    child_frame_id="base",
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=pose, covariance=np.zeros(36)
+                    ),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=Tw(linear=V(x=0.0, y=0.0, z=0.0), angular=V(x=0.0, y=0.0, z=0.0)),
+                        covariance=np.zeros(36),
+                    ),
+                ),
+            )
             for name, cap in session.captures.items():
                 if cap.sample != i:
                     continue
                 img = session.images[name]
-                put("img", t, T["sensor_msgs/msg/Image"](
-                    header=header(t, "camera"), height=img.shape[0], width=img.shape[1],
-                    encoding="bgr8", is_bigendian=0, step=img.shape[1] * 3,
-                    data=img.reshape(-1).copy()), i)
+                put(
+                    "img",
+                    t,
+                    T["sensor_msgs/msg/Image"](
+                        header=header(t, "camera"),
+                        height=img.shape[0],
+                        width=img.shape[1],
+                        encoding="bgr8",
+                        is_bigendian=0,
+                        step=img.shape[1] * 3,
+                        data=img.reshape(-1).copy(),
+                    ),
+                    i,
+                )
                 k = session.camera
-                mats = dict(d=np.zeros(5), k=k.K.reshape(-1), r=np.eye(3).reshape(-1),
-                            p=np.zeros(12))
+                mats = dict(
+                    d=np.zeros(5), k=k.K.reshape(-1), r=np.eye(3).reshape(-1), p=np.zeros(12)
+                )
                 if ros1:  # ROS 1 spells them D, K, R, P
                     mats = {key.upper(): v for key, v in mats.items()}
-                put("info", t, T["sensor_msgs/msg/CameraInfo"](
-                    header=header(t, "camera"), height=k.height, width=k.width,
-                    distortion_model="plumb_bob", **mats, binning_x=0, binning_y=0,
-                    roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0,
-                                                               width=0, do_rectify=False)), i)
+                put(
+                    "info",
+                    t,
+                    T["sensor_msgs/msg/CameraInfo"](
+                        header=header(t, "camera"),
+                        height=k.height,
+                        width=k.width,
+                        distortion_model="plumb_bob",
+                        **mats,
+                        binning_x=0,
+                        binning_y=0,
+                        roi=T["sensor_msgs/msg/RegionOfInterest"](
+                            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+                        ),
+                    ),
+                    i,
+                )
             if i == session.scan.sample:
                 pts = np.asarray(session.scan_points, dtype=np.float32)
                 h, wd = pts.shape[:2] if pts.ndim == 3 else (1, len(pts))
                 F = T["sensor_msgs/msg/PointField"]
-                put("pts", t, T["sensor_msgs/msg/PointCloud2"](
-                    header=header(t, laser), height=h, width=wd,
-                    fields=[F(name=n, offset=4 * j, datatype=7, count=1)
-                            for j, n in enumerate("xyz")],
-                    is_bigendian=False, point_step=12, row_step=12 * wd,
-                    data=np.frombuffer(pts.tobytes(), dtype=np.uint8).copy(), is_dense=False), i)
+                put(
+                    "pts",
+                    t,
+                    T["sensor_msgs/msg/PointCloud2"](
+                        header=header(t, laser),
+                        height=h,
+                        width=wd,
+                        fields=[
+                            F(name=n, offset=4 * j, datatype=7, count=1)
+                            for j, n in enumerate("xyz")
+                        ],
+                        is_bigendian=False,
+                        point_step=12,
+                        row_step=12 * wd,
+                        data=np.frombuffer(pts.tobytes(), dtype=np.uint8).copy(),
+                        is_dense=False,
+                    ),
+                    i,
+                )
 
 
 @pytest.fixture(scope="module")
@@ -174,12 +232,27 @@ def test_cli_import_bag(recorded, tmp_path, capsys) -> None:
     session, _ = recorded
     write_bag(session, tmp_path / "bag")
     out = tmp_path / "bundle"
-    assert main(["import-bag", str(tmp_path / "bag"), "--out", str(out),
-                 "--gripper-joint", "gripper_finger"]) == 0
+    assert (
+        main(
+            [
+                "import-bag",
+                str(tmp_path / "bag"),
+                "--out",
+                str(out),
+                "--gripper-joint",
+                "gripper_finger",
+            ]
+        )
+        == 0
+    )
     assert TeachSession.load(out).log.samples[0].gripper is not None
     assert main(["import-bag", str(tmp_path / "bag"), "--out", str(out)]) == 2  # exists
-    assert main(["import-bag", str(tmp_path / "bag"), "--out", str(tmp_path / "b2"),
-                 "--image", "/nope"]) == 2
+    assert (
+        main(
+            ["import-bag", str(tmp_path / "bag"), "--out", str(tmp_path / "b2"), "--image", "/nope"]
+        )
+        == 2
+    )
     assert "/nope" in capsys.readouterr().err
 
 
@@ -200,19 +273,39 @@ def _replace(target: str, changes):
     [
         ("img", lambda m: {"data": m.data[:1000]}, "/camera/image_raw.data", "height x step"),
         ("img", lambda m: {"step": 10}, "/camera/image_raw.step", "step 10"),
-        ("img", lambda m: {"height": 100_000, "width": 100_000}, "/camera/image_raw.width",
-         "pixels"),
+        (
+            "img",
+            lambda m: {"height": 100_000, "width": 100_000},
+            "/camera/image_raw.width",
+            "pixels",
+        ),
         ("pts", lambda m: {"data": m.data[:100]}, "/scan_cloud.data", "need"),
-        ("pts", lambda m: {"fields": [dataclasses.replace(m.fields[0], offset=100)]
-                           + list(m.fields[1:])}, "/scan_cloud.fields.x.offset", "offset 100"),
+        (
+            "pts",
+            lambda m: {
+                "fields": [dataclasses.replace(m.fields[0], offset=100)] + list(m.fields[1:])
+            },
+            "/scan_cloud.fields.x.offset",
+            "offset 100",
+        ),
         ("pts", lambda m: {"width": 2**31, "height": 2**20}, "/scan_cloud.width", "at most"),
         ("pts", lambda m: {"point_step": 0}, "/scan_cloud.point_step", "positive"),
         ("info", lambda m: {"k": np.zeros(9)}, "/camera/camera_info.k", "positive"),
         ("info", lambda m: {"k": np.full(9, np.nan)}, "/camera/camera_info.k", "not finite"),
         ("info", lambda m: {"width": 0}, "/camera/camera_info.width", "pixels"),
     ],
-    ids=["short-image", "short-step", "huge-image", "short-cloud", "bad-offset", "huge-cloud",
-         "zero-point-step", "K-zeros", "K-nan", "info-width-0"],
+    ids=[
+        "short-image",
+        "short-step",
+        "huge-image",
+        "short-cloud",
+        "bad-offset",
+        "huge-cloud",
+        "zero-point-step",
+        "K-zeros",
+        "K-nan",
+        "info-width-0",
+    ],
 )
 def test_a_bag_with_one_bad_field(recorded, tmp_path, target, changes, field, match) -> None:
     session, _ = recorded
@@ -260,8 +353,11 @@ def test_a_topic_of_the_wrong_type(recorded, tmp_path) -> None:
     session, _ = recorded
     write_bag(session, tmp_path / "bag")
     with pytest.raises(FormatError, match="carries sensor_msgs/msg/CameraInfo") as exc:
-        session_from_bag(tmp_path / "bag", topics=BagTopics(points="/camera/camera_info"),
-                         intrinsics=session.camera)
+        session_from_bag(
+            tmp_path / "bag",
+            topics=BagTopics(points="/camera/camera_info"),
+            intrinsics=session.camera,
+        )
     assert exc.value.field == "topics.points"
     with pytest.raises(InputError, match="both") as exc:
         session_from_bag(tmp_path / "bag", topics=BagTopics(joint_states="/odom"))
@@ -315,8 +411,19 @@ def test_cli_import_bag_bad_period_and_target(recorded, tmp_path, capsys) -> Non
     session, _ = recorded
     write_bag(session, tmp_path / "bag")
     for period in ("inf", "1e-9", "nan"):
-        assert main(["import-bag", str(tmp_path / "bag"), "--out", str(tmp_path / "o"),
-                     "--period", period]) == 2
+        assert (
+            main(
+                [
+                    "import-bag",
+                    str(tmp_path / "bag"),
+                    "--out",
+                    str(tmp_path / "o"),
+                    "--period",
+                    period,
+                ]
+            )
+            == 2
+        )
         err = capsys.readouterr().err
         assert "period" in err and len(err.strip().splitlines()) == 1
     (tmp_path / "file").write_text("x")

@@ -143,8 +143,21 @@ def test_store_commands(tmp_path, model, capsys) -> None:
     assert main(["store", "list", db]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[1].split()[:3] == ["hall/wardrobe", "2", "drawer"]
-    assert main(["store", "get", db, "hall/wardrobe", "--version", "1", "--out",
-                 str(tmp_path / "back.json")]) == 0
+    assert (
+        main(
+            [
+                "store",
+                "get",
+                db,
+                "hall/wardrobe",
+                "--version",
+                "1",
+                "--out",
+                str(tmp_path / "back.json"),
+            ]
+        )
+        == 0
+    )
     back = IMModel.model_validate_json((tmp_path / "back.json").read_text())
     assert np.allclose(back.T_teach_furniture, model.T_teach_furniture)
     assert main(["store", "get", db, "nowhere"]) == 2
@@ -255,23 +268,27 @@ def test_tampered_rows_are_named_never_a_crash(tmp_path, model, capsys) -> None:
     good = model.model_dump_json()
     t = "2026-01-01T00:00:00.000+00:00"
     db = tmp_path / "tampered.db"
-    _hand_made_store(db, [
-        ("good", 1, "drawer", t, "", good),
-        ("good", 2, "drawer", t, "latest", good),
-        ("textver", "abc", "drawer", t, "", good),
-        ("blobnote", 1, "drawer", t, b"\x00\xff", good),
-        ("nullnote", 1, "drawer", t, None, good),
-        ("nullmodel", 1, "drawer", t, "", None),
-        ("notjson", 1, "drawer", t, "", "{not json"),
-        ("notmodel", 1, "drawer", t, "", '{"kind": 3}'),
-        ("kinddiff", 1, "door", t, "", good),
-        (b"\xff\x00", 1, "drawer", t, "", good),
-        ("zero", 0, "drawer", t, "", good),
-        ("real", 2.5, "drawer", t, "", good),
-    ])
+    _hand_made_store(
+        db,
+        [
+            ("good", 1, "drawer", t, "", good),
+            ("good", 2, "drawer", t, "latest", good),
+            ("textver", "abc", "drawer", t, "", good),
+            ("blobnote", 1, "drawer", t, b"\x00\xff", good),
+            ("nullnote", 1, "drawer", t, None, good),
+            ("nullmodel", 1, "drawer", t, "", None),
+            ("notjson", 1, "drawer", t, "", "{not json"),
+            ("notmodel", 1, "drawer", t, "", '{"kind": 3}'),
+            ("kinddiff", 1, "door", t, "", good),
+            (b"\xff\x00", 1, "drawer", t, "", good),
+            ("zero", 0, "drawer", t, "", good),
+            ("real", 2.5, "drawer", t, "", good),
+        ],
+    )
     con = sqlite3.connect(db)  # text that is not UTF-8
-    con.execute("INSERT INTO models VALUES ('badutf8', 1, 'drawer', ?, CAST(X'C328' AS TEXT), ?)",
-                (t, good))
+    con.execute(
+        "INSERT INTO models VALUES ('badutf8', 1, 'drawer', ?, CAST(X'C328' AS TEXT), ?)", (t, good)
+    )
     con.commit()
     con.close()
     store = ModelStore(db, readonly=True)
@@ -279,25 +296,33 @@ def test_tampered_rows_are_named_never_a_crash(tmp_path, model, capsys) -> None:
         store.list()
     entries, damaged = store.scan()
     assert [(e.furniture_id, e.version) for e in entries] == [
-        ("good", 2), ("kinddiff", 1), ("notjson", 1), ("notmodel", 1)]
+        ("good", 2),
+        ("kinddiff", 1),
+        ("notjson", 1),
+        ("notmodel", 1),
+    ]
     text = "\n".join(damaged)
-    for what in ("badutf8 version 1 is damaged: note is (text that is not UTF-8)",
-                 "blobnote version 1 is damaged: note is (a BLOB of 2 bytes)",
-                 "nullnote version 1 is damaged: note is NULL",
-                 "nullmodel version 1 is damaged: the model is NULL",
-                 "(a BLOB of 2 bytes) version 1 is damaged: furniture_id is",
-                 "zero version 0 is damaged: version is 0",
-                 "textver version 'abc' is damaged: version is 'abc'",
-                 "real version 2.5 is damaged"):
+    for what in (
+        "badutf8 version 1 is damaged: note is (text that is not UTF-8)",
+        "blobnote version 1 is damaged: note is (a BLOB of 2 bytes)",
+        "nullnote version 1 is damaged: note is NULL",
+        "nullmodel version 1 is damaged: the model is NULL",
+        "(a BLOB of 2 bytes) version 1 is damaged: furniture_id is",
+        "zero version 0 is damaged: version is 0",
+        "textver version 'abc' is damaged: version is 'abc'",
+        "real version 2.5 is damaged",
+    ):
         assert what in text, what
     # get: the store, the id and the version named
-    for fid, what in (("notjson", "notjson version 1 is invalid: .*not valid JSON"),
-                      ("notmodel", "notmodel version 1 is invalid: .*field 'kind'"),
-                      ("nullmodel", "nullmodel version 1 is damaged: the model column holds NULL"),
-                      ("kinddiff", "kinddiff version 1 is damaged: its row says kind 'door'"),
-                      ("zero", "zero version 0 is damaged"),
-                      ("textver", "textver has only damaged versions"),
-                      ("real", "real has only damaged versions")):
+    for fid, what in (
+        ("notjson", "notjson version 1 is invalid: .*not valid JSON"),
+        ("notmodel", "notmodel version 1 is invalid: .*field 'kind'"),
+        ("nullmodel", "nullmodel version 1 is damaged: the model column holds NULL"),
+        ("kinddiff", "kinddiff version 1 is damaged: its row says kind 'door'"),
+        ("zero", "zero version 0 is damaged"),
+        ("textver", "textver has only damaged versions"),
+        ("real", "real has only damaged versions"),
+    ):
         with pytest.raises(StoreError, match=f"{db}: .*{what}"):
             store.get(fid)
     assert store.get("good").kind == model.kind and store.get("good", 1).kind == model.kind
@@ -309,7 +334,11 @@ def test_tampered_rows_are_named_never_a_crash(tmp_path, model, capsys) -> None:
     assert main(["store", "list", str(db)]) == 2
     out, err = capsys.readouterr()
     assert [line.split()[0] for line in out.splitlines()[1:]] == [
-        "good", "kinddiff", "notjson", "notmodel"]
+        "good",
+        "kinddiff",
+        "notjson",
+        "notmodel",
+    ]
     assert "Traceback" not in err and "blobnote version 1 is damaged" in err
     assert len(err.splitlines()) == len(damaged)
     assert main(["store", "history", str(db), "textver"]) == 2
@@ -340,8 +369,12 @@ def test_reading_never_creates_nor_changes_a_store(tmp_path, model, capsys) -> N
     missing = tmp_path / "no" / "such.db"
     with pytest.raises(StoreError, match="no model store here"):
         ModelStore(missing, readonly=True)
-    for cmd in (["list"], ["history", "x"], ["get", "x"], ["get", "x", "--out",
-                                                           str(tmp_path / "o.json")]):
+    for cmd in (
+        ["list"],
+        ["history", "x"],
+        ["get", "x"],
+        ["get", "x", "--out", str(tmp_path / "o.json")],
+    ):
         assert main(["store", cmd[0], str(missing), *cmd[1:]]) == 2
         assert "no model store here" in _one_line_error(capsys)
     assert not missing.parent.exists() and not (tmp_path / "o.json").exists()
@@ -428,9 +461,11 @@ def test_not_a_store(tmp_path, capsys) -> None:
     con.close()
     text = tmp_path / "model.json"
     text.write_text('{"kind": "drawer"}')
-    for path, what in ((wrong, "an SQLite database, but not a model store"),
-                       (text, "not a model store or corrupt"),
-                       (tmp_path, "is a folder")):
+    for path, what in (
+        (wrong, "an SQLite database, but not a model store"),
+        (text, "not a model store or corrupt"),
+        (tmp_path, "is a folder"),
+    ):
         for readonly in (True, False):
             with pytest.raises(StoreError, match=what):
                 ModelStore(path, readonly=readonly)
@@ -457,10 +492,12 @@ def test_get_out_that_cannot_be_written(tmp_path, model, capsys) -> None:
     before = _digest(db)
     (tmp_path / "file").write_text("keep")
     (tmp_path / "folder").mkdir()
-    for out, what in ((tmp_path / "folder", "it is a folder"),
-                      (tmp_path / "file" / "m.json", "is a file, not a folder"),
-                      (db, "the model store itself"),
-                      (tmp_path / ("n" * 300 + ".json"), "longer than 255 bytes")):
+    for out, what in (
+        (tmp_path / "folder", "it is a folder"),
+        (tmp_path / "file" / "m.json", "is a file, not a folder"),
+        (db, "the model store itself"),
+        (tmp_path / ("n" * 300 + ".json"), "longer than 255 bytes"),
+    ):
         assert main(["store", "get", str(db), "a", "--out", str(out)]) == 2
         err = _one_line_error(capsys)
         assert "cannot write model" in err and what in err, err

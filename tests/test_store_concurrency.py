@@ -23,8 +23,9 @@ from imfurn.models import IMModel
 from imfurn.sim import simulate_session
 from imfurn.store import ModelStore
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="forked writers and SIGKILL")
+pytestmark = pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="forked writers and SIGKILL"
+)
 
 IDS = ("kitchen/drawer", "hall/door")
 
@@ -82,8 +83,10 @@ class Writer:
         self._go = ctx.Event()
         self.pipe, child = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(
-            target=_writer, args=(str(db), model.model_dump_json(), tag, n, hang, self._go,
-                                  child), daemon=True)
+            target=_writer,
+            args=(str(db), model.model_dump_json(), tag, n, hang, self._go, child),
+            daemon=True,
+        )
         self.proc.start()
         child.close()
         self.got: list[tuple[str, int]] = []
@@ -203,8 +206,9 @@ def test_a_writer_killed_holding_the_lock_leaves_nothing(tmp_path, model) -> Non
     finally:
         for w in [victim, *others]:
             w.stop()
-    _check_store(db, {f"victim:{i}" for i in range(3)}
-                 | {f"w{k}:{i}" for k in range(2) for i in range(10)})
+    _check_store(
+        db, {f"victim:{i}" for i in range(3)} | {f"w{k}:{i}" for k in range(2) for i in range(10)}
+    )
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.013, 0.031, 0.1])

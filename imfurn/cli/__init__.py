@@ -46,11 +46,7 @@ def _join_negative_lists(argv: Sequence[str]) -> list[str]:
     out: list[str] = []
     for tok in argv:
         prev = out[-1] if out else ""
-        if (
-            _NEGATIVE_LIST.match(tok)
-            and prev.startswith("--")
-            and "=" not in prev
-        ):
+        if _NEGATIVE_LIST.match(tok) and prev.startswith("--") and "=" not in prev:
             out[-1] = f"{prev}={tok}"
         else:
             out.append(tok)

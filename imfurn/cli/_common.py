@@ -67,8 +67,10 @@ def aligned(rows: Sequence[Sequence[str]]) -> list[str]:
     two spaces apart (the last, free text, is not padded)."""
     k = len(rows[0]) - 1
     widths = [max(len(r[i]) for r in rows) for i in range(k)]
-    return ["  ".join(c.ljust(w) for c, w in zip(r[:k], widths, strict=True)) + "  " + r[k]
-            for r in rows]
+    return [
+        "  ".join(c.ljust(w) for c, w in zip(r[:k], widths, strict=True)) + "  " + r[k]
+        for r in rows
+    ]
 
 
 def silence_stdout() -> None:

@@ -72,8 +72,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="error-recovery manipulability: linearised (fast) or IK (exact)",
     )
     p.add_argument(
-        "--steps", type=int_in(1, MAX_STEPS), default=50,
-        help=f"opening steps (default 50, at most {MAX_STEPS})"
+        "--steps",
+        type=int_in(1, MAX_STEPS),
+        default=50,
+        help=f"opening steps (default 50, at most {MAX_STEPS})",
     )
     p.add_argument("--out", required=True, help="plan JSON file to write")
     p.add_argument(

@@ -21,8 +21,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "DIR/teaching.png (top view with the phases, and the two camera images).",
     )
     p.add_argument("kind", help="furniture kind (see `imfurn plugins`)")
-    p.add_argument("--seed", type=seed, default=0,
-                   help="random seed >= 0 (same seed, same session)")
+    p.add_argument(
+        "--seed", type=seed, default=0, help="random seed >= 0 (same seed, same session)"
+    )
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
     p.add_argument("--out", default=None, help="bundle folder (default: session-KIND-SEED)")
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
@@ -48,12 +49,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag folder")
     p.add_argument("--out", required=True, help="bundle folder to write")
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
-    p.add_argument("--period", type=float, default=0.3,
-                   help="sampling period, s (0.001 to 60)")
+    p.add_argument("--period", type=float, default=0.3, help="sampling period, s (0.001 to 60)")
     p.add_argument("--kind", default=None, help="furniture kind, when known")
     for field, default in BAG_TOPICS.items():
-        p.add_argument(f"--{field.replace('_', '-')}", default=default,
-                       help=f"default: {default}")
+        p.add_argument(f"--{field.replace('_', '-')}", default=default, help=f"default: {default}")
     p.set_defaults(handler=_import_bag)
 
 
@@ -74,8 +73,9 @@ def _import_bag(args: argparse.Namespace) -> int:
 
     out = check_bundle_target(args.out, hint="choose another --out")
     topics = BagTopics(**{k: getattr(args, k) for k in BAG_TOPICS})
-    session = session_from_bag(args.bag, robot=args.robot, topics=topics, period=args.period,
-                               kind=args.kind)
+    session = session_from_bag(
+        args.bag, robot=args.robot, topics=topics, period=args.period, kind=args.kind
+    )
     session.save(out)
     print(f"wrote {out}/ ({session.n_samples} samples)")
     return EXIT_OK

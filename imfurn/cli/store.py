@@ -80,8 +80,10 @@ def _cell(text: str) -> str:
 
 def _rows(entries, damaged: Sequence[str], db: str) -> int:
     rows = [("furniture", "version", "kind", "stored", "note")]
-    rows += [(_cell(e.furniture_id), str(e.version), _cell(e.kind), _cell(e.created),
-              _cell(e.note)) for e in entries]
+    rows += [
+        (_cell(e.furniture_id), str(e.version), _cell(e.kind), _cell(e.created), _cell(e.note))
+        for e in entries
+    ]
     for line in aligned(rows):
         print(line)
     for what in damaged:

@@ -34,8 +34,14 @@ from imfurn.io.session_format import MAX_SCAN_POINTS, check_points
 from imfurn.models import TeachLog, TeachSample
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
-__all__ = ["GRIPPER_SLACK", "MAX_PERIOD", "MAX_SAMPLES", "MIN_PERIOD", "BagTopics",
-           "session_from_bag"]
+__all__ = [
+    "GRIPPER_SLACK",
+    "MAX_PERIOD",
+    "MAX_SAMPLES",
+    "MIN_PERIOD",
+    "BagTopics",
+    "session_from_bag",
+]
 
 MIN_PERIOD = 1e-3
 """Shortest resampling period accepted, s."""
@@ -86,12 +92,16 @@ def _check_size(w: int, h: int, k: CameraIntrinsics, source: str, field: str, in
     if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
         raise FormatError(
             f"image of {w}x{h} pixels: need 1 to {MAX_IMAGE_PIXELS} pixels",
-            source=source, field=field, index=index,
+            source=source,
+            field=field,
+            index=index,
         )
     if (w, h) != (k.width, k.height):
         raise FormatError(
             f"image is {w}x{h} pixels but the camera intrinsics say {k.width}x{k.height}",
-            source=source, field=field, index=index,
+            source=source,
+            field=field,
+            index=index,
         )
 
 
@@ -106,30 +116,55 @@ def _image(msg: Any, source: str, topic: str, index: int, k: CameraIntrinsics) -
                 warnings.simplefilter("ignore", Image.DecompressionBombWarning)
                 with Image.open(io.BytesIO(data.tobytes())) as im:
                     w, h = im.size
-        except (UnidentifiedImageError, OSError, ValueError, SyntaxError,
-                Image.DecompressionBombError) as exc:
-            raise FormatError(f"a CompressedImage that does not decode: {exc}", source=source,
-                              field=f"{topic}.data", index=index) from exc
+        except (
+            UnidentifiedImageError,
+            OSError,
+            ValueError,
+            SyntaxError,
+            Image.DecompressionBombError,
+        ) as exc:
+            raise FormatError(
+                f"a CompressedImage that does not decode: {exc}",
+                source=source,
+                field=f"{topic}.data",
+                index=index,
+            ) from exc
         _check_size(w, h, k, source, f"{topic}.data", index)
         img = cv2.imdecode(data, cv2.IMREAD_COLOR)
         if img is None or img.shape[:2] != (h, w):
-            raise FormatError("a CompressedImage that does not decode", source=source,
-                              field=f"{topic}.data", index=index)
+            raise FormatError(
+                "a CompressedImage that does not decode",
+                source=source,
+                field=f"{topic}.data",
+                index=index,
+            )
         return img
     enc = str(msg.encoding).lower()
     channels = {"bgr8": 3, "rgb8": 3, "mono8": 1}.get(enc)
     if channels is None:
-        raise FormatError(f"image encoding {msg.encoding!r} is not bgr8, rgb8 or mono8",
-                          source=source, field=f"{topic}.encoding", index=index)
+        raise FormatError(
+            f"image encoding {msg.encoding!r} is not bgr8, rgb8 or mono8",
+            source=source,
+            field=f"{topic}.encoding",
+            index=index,
+        )
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     _check_size(w, h, k, source, f"{topic}.width", index)
     if step < w * channels:
-        raise FormatError(f"step {step} is less than width x {channels} = {w * channels} bytes",
-                          source=source, field=f"{topic}.step", index=index)
+        raise FormatError(
+            f"step {step} is less than width x {channels} = {w * channels} bytes",
+            source=source,
+            field=f"{topic}.step",
+            index=index,
+        )
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     if data.size < h * step:
-        raise FormatError(f"data holds {data.size} bytes but height x step is {h * step}",
-                          source=source, field=f"{topic}.data", index=index)
+        raise FormatError(
+            f"data holds {data.size} bytes but height x step is {h * step}",
+            source=source,
+            field=f"{topic}.data",
+            index=index,
+        )
     rows = data[: h * step].reshape(h, step)[:, : w * channels]
     img = rows.reshape(h, w, channels)
     if enc == "rgb8":
@@ -142,40 +177,56 @@ def _cloud(msg: Any, source: str, topic: str) -> np.ndarray:
     types = {7: np.float32, 8: np.float64}
     fields = {f.name: f for f in msg.fields}
     if not {"x", "y", "z"} <= set(fields):
-        raise FormatError("a PointCloud2 without x, y, z fields", source=source,
-                          field=f"{topic}.fields")
+        raise FormatError(
+            "a PointCloud2 without x, y, z fields", source=source, field=f"{topic}.fields"
+        )
     h, w = int(msg.height), int(msg.width)
     ps, rs = int(msg.point_step), int(msg.row_step)
     if h <= 0 or w <= 0:
-        raise FormatError(f"an empty point cloud ({w}x{h})", source=source,
-                          field=f"{topic}.width")
+        raise FormatError(f"an empty point cloud ({w}x{h})", source=source, field=f"{topic}.width")
     if h * w > MAX_SCAN_POINTS:
-        raise FormatError(f"a cloud of {h * w} points; at most {MAX_SCAN_POINTS} are read",
-                          source=source, field=f"{topic}.width")
+        raise FormatError(
+            f"a cloud of {h * w} points; at most {MAX_SCAN_POINTS} are read",
+            source=source,
+            field=f"{topic}.width",
+        )
     if ps <= 0:
-        raise FormatError(f"point_step {ps} must be positive", source=source,
-                          field=f"{topic}.point_step")
+        raise FormatError(
+            f"point_step {ps} must be positive", source=source, field=f"{topic}.point_step"
+        )
     if rs == 0 and h == 1:  # some drivers leave it unset for a single row
         rs = w * ps
     if rs < w * ps:
-        raise FormatError(f"row_step {rs} is less than width x point_step = {w * ps}",
-                          source=source, field=f"{topic}.row_step")
+        raise FormatError(
+            f"row_step {rs} is less than width x point_step = {w * ps}",
+            source=source,
+            field=f"{topic}.row_step",
+        )
     raw = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     need = (h - 1) * rs + w * ps
     if raw.size < need:
-        raise FormatError(f"data holds {raw.size} bytes but height, width, point_step and "
-                          f"row_step need {need}", source=source, field=f"{topic}.data")
+        raise FormatError(
+            f"data holds {raw.size} bytes but height, width, point_step and row_step need {need}",
+            source=source,
+            field=f"{topic}.data",
+        )
     out = np.empty((h, w, 3))
     for k, name in enumerate("xyz"):
         f = fields[name]
         if f.datatype not in types:
-            raise FormatError(f"field {name} is not float32 or float64", source=source,
-                              field=f"{topic}.fields.{name}")
+            raise FormatError(
+                f"field {name} is not float32 or float64",
+                source=source,
+                field=f"{topic}.fields.{name}",
+            )
         dt = np.dtype(types[f.datatype]).newbyteorder(">" if msg.is_bigendian else "<")
         off = int(f.offset)
         if off < 0 or off + dt.itemsize > ps:
-            raise FormatError(f"field {name} at offset {off} does not fit in a point of "
-                              f"{ps} bytes", source=source, field=f"{topic}.fields.{name}.offset")
+            raise FormatError(
+                f"field {name} at offset {off} does not fit in a point of {ps} bytes",
+                source=source,
+                field=f"{topic}.fields.{name}.offset",
+            )
         out[..., k] = np.ndarray((h, w), dtype=dt, buffer=raw, offset=off, strides=(rs, ps))
     if h > 1:
         return check_points(out, source)
@@ -196,12 +247,19 @@ def _intrinsics(info: Any, source: str, topic: str) -> CameraIntrinsics:
     if not all(math.isfinite(v) for v in (fx, fy, cx, cy)):
         raise FormatError(f"K = {K.tolist()} is not finite", source=source, field=f"{topic}.k")
     if not (fx > 0 and fy > 0):
-        raise FormatError(f"focal lengths K[0] = {fx:g}, K[4] = {fy:g} must be positive (is the "
-                          "camera calibrated?)", source=source, field=f"{topic}.k")
+        raise FormatError(
+            f"focal lengths K[0] = {fx:g}, K[4] = {fy:g} must be positive (is the "
+            "camera calibrated?)",
+            source=source,
+            field=f"{topic}.k",
+        )
     w, h = int(info.width), int(info.height)
     if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
-        raise FormatError(f"image size {w}x{h}: need 1 to {MAX_IMAGE_PIXELS} pixels",
-                          source=source, field=f"{topic}.width")
+        raise FormatError(
+            f"image size {w}x{h}: need 1 to {MAX_IMAGE_PIXELS} pixels",
+            source=source,
+            field=f"{topic}.width",
+        )
     return CameraIntrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=w, height=h)
 
 
@@ -245,15 +303,19 @@ def session_from_bag(
         import rosbags.highlevel  # noqa: F401
         import rosbags.typesys  # noqa: F401
     except ImportError as exc:  # pragma: no cover - the optional extra
-        raise InputError("reading bags needs the optional extra: pip install 'imfurn[ros]'",
-                         source=str(path)) from exc
+        raise InputError(
+            "reading bags needs the optional extra: pip install 'imfurn[ros]'", source=str(path)
+        ) from exc
     period = _checked_period(period)
     topics = topics or BagTopics()
     if intrinsics is None and not topics.camera_info:
-        raise InputError("without a camera_info topic the intrinsics must be given",
-                         field="intrinsics")
-    spec = robot if isinstance(robot, RobotSpec) else (
-        RobotSpec.load(robot) if robot is not None else bundled_robot_spec()
+        raise InputError(
+            "without a camera_info topic the intrinsics must be given", field="intrinsics"
+        )
+    spec = (
+        robot
+        if isinstance(robot, RobotSpec)
+        else (RobotSpec.load(robot) if robot is not None else bundled_robot_spec())
     )
     model = MobileManipulator(spec)
     src = str(path)
@@ -262,30 +324,37 @@ def session_from_bag(
     series = _read_series(Path(path), wanted, src)
     resampled = _Resampled(series, spec, model, topics, period, src)
     log = resampled.log()
-    return _assemble(path, series, wanted, log, resampled.nearest, spec, model, topics,
-                     intrinsics, kind)
+    return _assemble(
+        path, series, wanted, log, resampled.nearest, spec, model, topics, intrinsics, kind
+    )
 
 
 def _checked_period(period: Any) -> float:
     if isinstance(period, bool) or not isinstance(period, (int, float)):
         raise InputError(f"{period!r} is not a number (s)", field="period")
     if not MIN_PERIOD <= period <= MAX_PERIOD:
-        raise InputError(f"{period} s is outside [{MIN_PERIOD:g}, {MAX_PERIOD:g}] s",
-                         field="period")
+        raise InputError(
+            f"{period} s is outside [{MIN_PERIOD:g}, {MAX_PERIOD:g}] s", field="period"
+        )
     return float(period)
 
 
 def _wanted_topics(topics: BagTopics, *, with_camera_info: bool) -> dict[str, str]:
     """What is read -> its topic; a topic given for two things is an InputError."""
-    wanted = {"joint_states": topics.joint_states, "odometry": topics.odometry,
-              "image": topics.image, "points": topics.points}
+    wanted = {
+        "joint_states": topics.joint_states,
+        "odometry": topics.odometry,
+        "image": topics.image,
+        "points": topics.points,
+    }
     if topics.camera_info and with_camera_info:
         wanted["camera_info"] = topics.camera_info
     for key, topic in wanted.items():
         other = next(k for k, t in wanted.items() if t == topic)
         if other != key:
-            raise InputError(f"topic {topic!r} is given for both {other} and {key}",
-                             field=f"topics.{key}")
+            raise InputError(
+                f"topic {topic!r} is given for both {other} and {key}", field=f"topics.{key}"
+            )
     return wanted
 
 
@@ -305,7 +374,8 @@ def _read_series(path: Path, wanted: dict[str, str], src: str) -> _Series:
                 if topic not in have:
                     raise FormatError(
                         f"no topic {topic!r} in the bag (it has: {', '.join(sorted(have))})",
-                        source=src, field=f"topics.{key}",
+                        source=src,
+                        field=f"topics.{key}",
                     )
             by_topic = {t: k for k, t in wanted.items()}
             conns = [c for c in rd.connections if c.topic in by_topic]
@@ -314,7 +384,9 @@ def _read_series(path: Path, wanted: dict[str, str], src: str) -> _Series:
                 if c.msgtype not in _MSG_TYPES[key]:
                     raise FormatError(
                         f"topic {c.topic!r} carries {c.msgtype}, not "
-                        f"{' or '.join(_MSG_TYPES[key])}", source=src, field=f"topics.{key}",
+                        f"{' or '.join(_MSG_TYPES[key])}",
+                        source=src,
+                        field=f"topics.{key}",
                     )
             for conn, ns, raw in rd.messages(connections=conns):
                 key = by_topic[conn.topic]
@@ -332,10 +404,22 @@ def _read_series(path: Path, wanted: dict[str, str], src: str) -> _Series:
 class _Resampled:
     """Joint states and odometry resampled every ``period`` s over the span both cover."""
 
-    def __init__(self, series: _Series, spec: RobotSpec, model: MobileManipulator,
-                 topics: BagTopics, period: float, src: str) -> None:
+    def __init__(
+        self,
+        series: _Series,
+        spec: RobotSpec,
+        model: MobileManipulator,
+        topics: BagTopics,
+        period: float,
+        src: str,
+    ) -> None:
         self.spec, self.model, self.topics, self.period, self.src = (
-            spec, model, topics, period, src)
+            spec,
+            model,
+            topics,
+            period,
+            src,
+        )
         self.js = sorted(series["joint_states"], key=lambda m: m[0])
         self.odo = sorted(series["odometry"], key=lambda m: m[0])
         self.grid = self._grid()
@@ -343,20 +427,29 @@ class _Resampled:
     def _grid(self) -> np.ndarray:
         js, odo, period, src = self.js, self.odo, self.period, self.src
         if len(js) < 2 or len(odo) < 2:
-            raise FormatError("needs at least two joint states and two odometry messages",
-                              source=src, field="topics.joint_states" if len(js) < 2 else
-                              "topics.odometry")
+            raise FormatError(
+                "needs at least two joint states and two odometry messages",
+                source=src,
+                field="topics.joint_states" if len(js) < 2 else "topics.odometry",
+            )
         t0, t1 = max(js[0][0], odo[0][0]), min(js[-1][0], odo[-1][0])
         if not t1 > t0:
             raise FormatError("joint states and odometry do not overlap in time", source=src)
         n_grid = math.floor((t1 - t0) / period + 1e-9) + 1
         if n_grid < 2:
-            raise FormatError(f"joint states and odometry overlap for {t1 - t0:.3g} s, less "
-                              f"than one period ({period:g} s)", source=src, field="period")
+            raise FormatError(
+                f"joint states and odometry overlap for {t1 - t0:.3g} s, less "
+                f"than one period ({period:g} s)",
+                source=src,
+                field="period",
+            )
         if n_grid > MAX_SAMPLES:
-            raise FormatError(f"{t1 - t0:.6g} s every {period:g} s would give {n_grid} samples; "
-                              f"at most {MAX_SAMPLES} (use a longer period)", source=src,
-                              field="period")
+            raise FormatError(
+                f"{t1 - t0:.6g} s every {period:g} s would give {n_grid} samples; "
+                f"at most {MAX_SAMPLES} (use a longer period)",
+                source=src,
+                field="period",
+            )
         return t0 + period * np.arange(n_grid)
 
     def nearest(self, t: float) -> int:
@@ -370,8 +463,12 @@ class _Resampled:
         for i, (t, m) in enumerate(self.js):
             for n, p in zip(m.name, m.position, strict=False):
                 if not np.isfinite(p):
-                    raise FormatError(f"joint {n} position {p} is not finite", source=self.src,
-                                      field=f"{self.topics.joint_states}.position", index=i)
+                    raise FormatError(
+                        f"joint {n} position {p} is not finite",
+                        source=self.src,
+                        field=f"{self.topics.joint_states}.position",
+                        index=i,
+                    )
                 col = cols.setdefault(n, ([], [], []))
                 col[0].append(t)
                 col[1].append(float(p))
@@ -385,22 +482,34 @@ class _Resampled:
         wanted = list(spec.arm_joints) + ([topics.gripper_joint] if topics.gripper_joint else [])
         for n in wanted:
             if n not in cols:
-                raise FormatError(f"joint {n!r} of robot {spec.name!r} is never in the joint "
-                                  "states", source=src, field=f"{topics.joint_states}.name")
+                raise FormatError(
+                    f"joint {n!r} of robot {spec.name!r} is never in the joint states",
+                    source=src,
+                    field=f"{topics.joint_states}.name",
+                )
             hit = limit_violation(self.model, n, np.asarray(cols[n][1]))
             if hit is not None:  # index: of the joint state message
-                raise FormatError(hit[1], source=src, field=f"{topics.joint_states}.position",
-                                  index=cols[n][2][hit[0]])
-        jt = {n: np.interp(self.grid, np.asarray(cols[n][0]), np.asarray(cols[n][1]))
-              for n in wanted}
+                raise FormatError(
+                    hit[1],
+                    source=src,
+                    field=f"{topics.joint_states}.position",
+                    index=cols[n][2][hit[0]],
+                )
+        jt = {
+            n: np.interp(self.grid, np.asarray(cols[n][0]), np.asarray(cols[n][1])) for n in wanted
+        }
         if topics.gripper_joint:
             _, raw, msg_index = cols[topics.gripper_joint]
             g = np.asarray(raw)
             if np.any(g < -GRIPPER_SLACK):
                 k = int(np.flatnonzero(g < -GRIPPER_SLACK)[0])
-                raise FormatError(f"gripper joint {topics.gripper_joint!r} reads {g[k]:g} m; an "
-                                  "opening cannot be negative", source=src,
-                                  field=f"{topics.joint_states}.position", index=msg_index[k])
+                raise FormatError(
+                    f"gripper joint {topics.gripper_joint!r} reads {g[k]:g} m; an "
+                    "opening cannot be negative",
+                    source=src,
+                    field=f"{topics.joint_states}.position",
+                    index=msg_index[k],
+                )
             jt[topics.gripper_joint] = np.maximum(jt[topics.gripper_joint], 0.0)
         return jt
 
@@ -411,11 +520,14 @@ class _Resampled:
         ox = np.array([m.pose.pose.position.x for _, m in odo])
         oy = np.array([m.pose.pose.position.y for _, m in odo])
         oyaw = np.unwrap([_yaw(m.pose.pose.orientation) for _, m in odo])
-        if not (np.all(np.isfinite(ox)) and np.all(np.isfinite(oy))
-                and np.all(np.isfinite(oyaw))):
+        if not (np.all(np.isfinite(ox)) and np.all(np.isfinite(oy)) and np.all(np.isfinite(oyaw))):
             bad = int(np.flatnonzero(~np.isfinite(ox + oy + oyaw))[0])
-            raise FormatError("odometry is not finite", source=self.src,
-                              field=f"{self.topics.odometry}.pose", index=bad)
+            raise FormatError(
+                "odometry is not finite",
+                source=self.src,
+                field=f"{self.topics.odometry}.pose",
+                index=bad,
+            )
         x, y, phi = (np.interp(self.grid, ot, v) for v in (ox, oy, oyaw))
         return x, y, phi
 
@@ -427,34 +539,50 @@ class _Resampled:
         try:
             samples = [
                 TeachSample(
-                    t=float(grid[i] - grid[0]), x=float(x[i]), y=float(y[i]), phi=float(phi[i]),
+                    t=float(grid[i] - grid[0]),
+                    x=float(x[i]),
+                    y=float(y[i]),
+                    phi=float(phi[i]),
                     joints={n: float(jt[n][i]) for n in names},
                     gripper=float(jt[grip][i]) if grip else None,
                 )
                 for i in range(len(grid))
             ]
-            return TeachLog(robot=robot_reference(self.spec), period=self.period,
-                            samples=samples)
+            return TeachLog(robot=robot_reference(self.spec), period=self.period, samples=samples)
         except ValidationError as exc:  # pragma: no cover - every value was checked above
-            raise FormatError(f"the resampled log is not valid: {exc.errors()[0]['msg']}",
-                              source=self.src) from exc
+            raise FormatError(
+                f"the resampled log is not valid: {exc.errors()[0]['msg']}", source=self.src
+            ) from exc
 
 
 def _assemble(
-    path: str | Path, series: _Series, wanted: dict[str, str], log: TeachLog,
-    nearest: Callable[[float], int], spec: RobotSpec, model: MobileManipulator,
-    topics: BagTopics, intrinsics: CameraIntrinsics | None, kind: str | None,
+    path: str | Path,
+    series: _Series,
+    wanted: dict[str, str],
+    log: TeachLog,
+    nearest: Callable[[float], int],
+    spec: RobotSpec,
+    model: MobileManipulator,
+    topics: BagTopics,
+    intrinsics: CameraIntrinsics | None,
+    kind: str | None,
 ) -> TeachSession:
     """The session: the first and last image, the first cloud, attached to their samples."""
     src = str(path)
     images = sorted(series["image"], key=lambda m: m[0])
     if len(images) < 2:
-        raise FormatError("needs at least two images (before and after teaching)",
-                          source=src, field="topics.image")
+        raise FormatError(
+            "needs at least two images (before and after teaching)",
+            source=src,
+            field="topics.image",
+        )
     if intrinsics is None:
         if not series["camera_info"]:
-            raise FormatError("no CameraInfo message (or pass the intrinsics)", source=src,
-                              field="topics.camera_info")
+            raise FormatError(
+                "no CameraInfo message (or pass the intrinsics)",
+                source=src,
+                field="topics.camera_info",
+            )
         intrinsics = _intrinsics(series["camera_info"][0][1], src, wanted["camera_info"])
     before = _image(images[0][1], src, topics.image, 0, intrinsics)
     after = _image(images[-1][1], src, topics.image, len(images) - 1, intrinsics)
@@ -463,14 +591,23 @@ def _assemble(
     t_scan, cloud = series["points"][0]
     frame = cloud.header.frame_id or None
     if frame is not None and not model.model.existFrame(frame):
-        raise FormatError(f"the cloud's frame {frame!r} is not a frame of robot {spec.name!r}",
-                          source=src, field=f"{topics.points}.header.frame_id")
+        raise FormatError(
+            f"the cloud's frame {frame!r} is not a frame of robot {spec.name!r}",
+            source=src,
+            field=f"{topics.points}.header.frame_id",
+        )
     session = TeachSession.create(
-        log=log, camera=intrinsics, before=before, after=after,
-        scan_points=_cloud(cloud, src, topics.points), before_sample=nearest(images[0][0]),
-        after_sample=nearest(images[-1][0]), scan_sample=nearest(t_scan),
+        log=log,
+        camera=intrinsics,
+        before=before,
+        after=after,
+        scan_points=_cloud(cloud, src, topics.points),
+        before_sample=nearest(images[0][0]),
+        after_sample=nearest(images[-1][0]),
+        scan_sample=nearest(t_scan),
         robot_spec=None if log.robot.startswith("package://") else spec.resolved(),
-        kind=kind, metadata={"imported_from": Path(path).name, "topics": topics.model_dump()},
+        kind=kind,
+        metadata={"imported_from": Path(path).name, "topics": topics.model_dump()},
     )
     if frame is not None and frame != spec.laser_frame:
         session.scan = session.scan.model_copy(update={"frame": frame})

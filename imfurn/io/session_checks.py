@@ -224,4 +224,3 @@ def check_joint_names(session: TeachSession, robot: MobileManipulator, source: s
                 field=f"log.samples.joints.{name}",
                 index=0,
             )
-

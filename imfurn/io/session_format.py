@@ -55,6 +55,7 @@ CAPTURE_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 MAX_CAPTURES = 32
 MAX_NAME_BYTES = 255
 
+
 def short_name(name: str) -> str:
     return repr(name) if len(name) <= 40 else repr(name[:40]) + "..."
 
@@ -81,6 +82,7 @@ def with_suffix(name: str, suffixes: tuple[str, ...]) -> str:
     if Path(name).suffix.lower() not in suffixes:
         raise ValueError(f"{short_name(name)} must end in {' or '.join(suffixes)}")
     return name
+
 
 def scan_points_array(points: Any) -> np.ndarray:
     """(L, B, 3) with NaN for no return, or (M, 3) finite; float64.  ValueError otherwise."""
@@ -143,4 +145,3 @@ def from_validation(exc: ValidationError, source: str) -> FormatError:
             index, msg = int(num), rest2
     more = f" (and {len(exc.errors()) - 1} more errors)" if len(exc.errors()) > 1 else ""
     return FormatError(msg + more, source=source, field=field, index=index)
-

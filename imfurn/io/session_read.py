@@ -254,4 +254,3 @@ def _read_npy_scan(path: Path) -> np.ndarray:
             f"not a readable .npy array: {exc}", source=str(path), field=field
         ) from exc
     return check_points(P, str(path))
-

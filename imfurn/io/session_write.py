@@ -125,7 +125,6 @@ def _manifest_text(session: TeachSession, target: Path) -> str:
     return text
 
 
-
 def write_bundle(session: TeachSession, target: Path, overwrite: bool) -> Path:
     """Write ``session`` to the bundle folder ``target`` (see the module docstring)."""
     for name in session.captures:
@@ -176,9 +175,9 @@ def _write_files(session: TeachSession, text: str, tmp: Path, target: Path) -> N
     if spath.suffix.lower() == ".ply":
         import trimesh
 
-        trimesh.PointCloud(
-            P.reshape(-1, 3)[np.all(np.isfinite(P.reshape(-1, 3)), axis=1)]
-        ).export(str(spath))
+        trimesh.PointCloud(P.reshape(-1, 3)[np.all(np.isfinite(P.reshape(-1, 3)), axis=1)]).export(
+            str(spath)
+        )
     else:
         with open(spath, "wb") as fh:
             np.save(fh, P.astype(np.float32), allow_pickle=False)

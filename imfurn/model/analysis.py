@@ -256,7 +256,10 @@ class _TrackFitter:
         # free motion inflates the local noise estimate; a hand on a handle stays closer
         seg_noise = min(local_noise(inp.positions), MAX_SEGMENTATION_NOISE)
         whole = Track(
-            inp.positions, inp.up, inlier_threshold(seg_noise), seg_noise,
+            inp.positions,
+            inp.up,
+            inlier_threshold(seg_noise),
+            seg_noise,
             np.random.default_rng(self.seed),
         )
 

@@ -66,8 +66,11 @@ def check_track_input(
     R = None if orientations is None else _orientations(orientations, n, source)
     g = None if gripper is None else _series(gripper, n, source, "gripper", MAX_COORDINATE)
     u = _direction(up, source, "up")
-    a = None if approach is None else _horizontal(_direction(approach, source, "approach"), u,
-                                                  source)
+    a = (
+        None
+        if approach is None
+        else _horizontal(_direction(approach, source, "approach"), u, source)
+    )
     if n < MIN_HANDLE_SAMPLES:
         raise InputError(
             f"needs at least {MIN_HANDLE_SAMPLES} samples (a handling phase), got {n}",

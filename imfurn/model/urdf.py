@@ -151,8 +151,7 @@ def _rigid_motion(reg: KindRegistry, art: object, q: float) -> np.ndarray:
 def _fmt(v: np.ndarray | float, digits: int = 9) -> str:
     a = np.atleast_1d(np.asarray(v, dtype=np.float64))
     if not np.all(np.isfinite(a)):  # a URDF reader would take "inf" or fail on "nan"
-        raise ExportError(f"the URDF would hold a non-finite number ({a.tolist()})",
-                          field="model")
+        raise ExportError(f"the URDF would hold a non-finite number ({a.tolist()})", field="model")
     return " ".join(f"{float(x):.{digits}g}" for x in a)
 
 
@@ -181,8 +180,7 @@ def board_box(model: IMModel) -> tuple[np.ndarray, np.ndarray]:
     if b.corners is not None and len(b.corners) >= 4:
         C = np.asarray(b.corners, dtype=np.float64)
         if not np.all(np.isfinite(C)):
-            raise ExportError("the board's corners hold non-finite numbers",
-                              field="board.corners")
+            raise ExportError("the board's corners hold non-finite numbers", field="board.corners")
         lo, hi = C.min(axis=0), C.max(axis=0)
         centre = 0.5 * (lo + hi)
         size = np.maximum(hi - lo, BOARD_THICKNESS)
@@ -206,14 +204,17 @@ def to_urdf(
     # the board link's frame is the joint frame (on the axis); its geometry is offset back
     board_xyz = centre - joint.origin
     mass = 1000.0 * float(np.prod(size)) * 0.6  # wood, for simulators that want inertia
-    inertia = mass / 12.0 * np.array(
-        [size[1] ** 2 + size[2] ** 2, size[0] ** 2 + size[2] ** 2, size[0] ** 2 + size[1] ** 2]
+    inertia = (
+        mass
+        / 12.0
+        * np.array(
+            [size[1] ** 2 + size[2] ** 2, size[0] ** 2 + size[2] ** 2, size[0] ** 2 + size[1] ** 2]
+        )
     )
     effort, velocity = (100.0, 0.5) if joint.type == "prismatic" else (50.0, 1.0)
 
     def origin(parent: ET.Element, xyz: np.ndarray | str) -> None:
-        ET.SubElement(parent, "origin", xyz=xyz if isinstance(xyz, str) else _fmt(xyz),
-                      rpy="0 0 0")
+        ET.SubElement(parent, "origin", xyz=xyz if isinstance(xyz, str) else _fmt(xyz), rpy="0 0 0")
 
     def box(link: ET.Element, xyz: np.ndarray, sz: np.ndarray) -> None:
         for tag in ("visual", "collision"):
@@ -238,8 +239,14 @@ def to_urdf(
     ET.SubElement(moving, "child", link="board")
     origin(moving, joint.origin)
     ET.SubElement(moving, "axis", xyz=_fmt(joint.axis))
-    ET.SubElement(moving, "limit", lower=_fmt(joint.lower), upper=_fmt(joint.upper),
-                  effort=_fmt(effort), velocity=_fmt(velocity))
+    ET.SubElement(
+        moving,
+        "limit",
+        lower=_fmt(joint.lower),
+        upper=_fmt(joint.upper),
+        effort=_fmt(effort),
+        velocity=_fmt(velocity),
+    )
     board = ET.SubElement(robot, "link", name="board")
     box(board, board_xyz, size)
     inertial = ET.SubElement(board, "inertial")

@@ -152,14 +152,17 @@ class Articulation(_Model):
             raise _error(title, ("radius",), "a revolute articulation needs a radius (m)")
         if self.joint_type == "prismatic" and self.radius is not None:
             raise _error(
-                title, ("radius",), "a prismatic articulation has no radius (must be null)",
+                title,
+                ("radius",),
+                "a prismatic articulation has no radius (must be null)",
                 self.radius,
             )
         if self.q_range[0] > self.q_range[1]:
             raise _error(title, ("q_range",), "q_range must be (low, high)", self.q_range)
         if self.n_inliers > self.n_samples:
             raise _error(
-                title, ("n_inliers",),
+                title,
+                ("n_inliers",),
                 f"{self.n_inliers} inliers of {self.n_samples} samples; at most n_samples",
                 self.n_inliers,
             )
@@ -179,8 +182,7 @@ class Articulation(_Model):
         if self.joint_type == "prismatic":
             if max(abs(lo), abs(hi)) > MAX_TRAVEL:
                 return "q_range", (
-                    f"({lo:.6g}, {hi:.6g}) m; a prismatic range lies within "
-                    f"±{MAX_TRAVEL:g} m"
+                    f"({lo:.6g}, {hi:.6g}) m; a prismatic range lies within ±{MAX_TRAVEL:g} m"
                 )
         elif max(abs(lo), abs(hi), hi - lo) > MAX_TURN:
             return "q_range", (

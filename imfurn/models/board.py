@@ -66,9 +66,7 @@ class BoardCandidate(_Model):
     def _four_corners(cls, v: np.ndarray) -> np.ndarray:
         return _corner_rows(v)
 
-    @field_validator(
-        "score", "match", "match_before", "grasp", "quad_score", "rim", "contrast"
-    )
+    @field_validator("score", "match", "match_before", "grasp", "quad_score", "rim", "contrast")
     @classmethod
     def _finite_score(cls, v: float | None) -> float | None:
         return _finite(v)

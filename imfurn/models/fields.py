@@ -143,9 +143,7 @@ def check_appearance_png(text: str) -> bytes:
     """The PNG bytes of a base64 appearance patch, its size checked from the header before
     anything is decoded; ValueError otherwise."""
     if len(text) > MAX_APPEARANCE_CHARS:
-        raise ValueError(
-            f"is {len(text)} characters; at most {MAX_APPEARANCE_CHARS} are read"
-        )
+        raise ValueError(f"is {len(text)} characters; at most {MAX_APPEARANCE_CHARS} are read")
     try:
         data = base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError):
@@ -155,9 +153,7 @@ def check_appearance_png(text: str) -> bytes:
     except ValueError:
         raise ValueError("is not a base64 PNG image") from None
     if w <= 0 or h <= 0 or w * h > MAX_IMAGE_PIXELS:
-        raise ValueError(
-            f"is a {w}x{h} pixel image; at most {MAX_IMAGE_PIXELS} pixels are read"
-        )
+        raise ValueError(f"is a {w}x{h} pixel image; at most {MAX_IMAGE_PIXELS} pixels are read")
     return data
 
 

@@ -84,20 +84,25 @@ class IMModel(_Model):
         art = self.articulation
         if self.kind != art.kind:
             raise _error(
-                title, ("kind",),
+                title,
+                ("kind",),
                 f"the model's kind {self.kind!r} differs from articulation.kind "
                 f"{art.kind!r}; they must be the same",
                 self.kind,
             )
         if art.frame != "furniture":
             raise _error(
-                title, ("articulation", "frame"),
-                "articulation must be expressed in the 'furniture' frame", art.frame,
+                title,
+                ("articulation", "frame"),
+                "articulation must be expressed in the 'furniture' frame",
+                art.frame,
             )
         if self.trajectory.frame != "furniture":
             raise _error(
-                title, ("trajectory", "frame"),
-                "trajectory must be expressed in the 'furniture' frame", self.trajectory.frame,
+                title,
+                ("trajectory", "frame"),
+                "trajectory must be expressed in the 'furniture' frame",
+                self.trajectory.frame,
             )
         bad = art.bounds_problem()
         if bad is not None:
@@ -107,7 +112,8 @@ class IMModel(_Model):
             d = float(np.linalg.norm(art.origin - (art.origin @ art.axis) * art.axis))
             if abs(d - art.radius) > max(0.05, 0.25 * art.radius):
                 raise _error(
-                    title, ("articulation", "radius"),
+                    title,
+                    ("articulation", "radius"),
                     f"is {art.radius:.6g} m but the grasp (the furniture origin) is {d:.6g} m "
                     "from the hinge axis; they must agree",
                     art.radius,
@@ -125,11 +131,14 @@ class IMModel(_Model):
         if len(bad):
             i = int(bad[0])
             raise _error(
-                title, ("trajectory", "poses", i),
+                title,
+                ("trajectory", "poses", i),
                 f"pose {i} is not a rigid transform: {rigid_problem(P[i])}",
             )
-        checks = [("poses", tr.poses[:, :3, 3], MAX_COORDINATE, "m"),
-                  ("times", tr.times, MAX_TIME, "s")]
+        checks = [
+            ("poses", tr.poses[:, :3, 3], MAX_COORDINATE, "m"),
+            ("times", tr.times, MAX_TIME, "s"),
+        ]
         if tr.gripper is not None:
             checks.append(("gripper", tr.gripper, MAX_COORDINATE, "m"))
         for name, arr, bound, unit in checks:

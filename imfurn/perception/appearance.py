@@ -40,4 +40,3 @@ def appearance_patch(
     except cv2.error:
         return None
     return base64.b64encode(buf.tobytes()).decode("ascii") if ok else None
-

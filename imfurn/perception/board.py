@@ -249,9 +249,7 @@ def _rank(
     return _Ranked(corners_furniture, contrast, selection)
 
 
-def _candidate(
-    quads: QuadrangleResult, lf: Lifted, ranked: _Ranked, i: int
-) -> BoardCandidate:
+def _candidate(quads: QuadrangleResult, lf: Lifted, ranked: _Ranked, i: int) -> BoardCandidate:
     """The :class:`~imfurn.models.BoardCandidate` of lifted candidate ``i``."""
     sel = ranked.selection
     return BoardCandidate(

@@ -199,4 +199,3 @@ def rotate_about(P: Points2, c: FloatArray, a: float) -> Points2:
     ca, sa = np.cos(a), np.sin(a)
     R = np.array([[ca, -sa], [sa, ca]])
     return (P - c) @ R.T + c
-

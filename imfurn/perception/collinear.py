@@ -233,4 +233,3 @@ def _fit_groups(
     np.maximum.at(rmax, lab2, r)
     out = np.stack([cx + tmin * ux, cy + tmin * uy, cx + tmax * ux, cy + tmax * uy], axis=1)
     return out, rmax <= resid_tol, tmax - tmin
-

@@ -55,4 +55,3 @@ def side_contrast(image: np.ndarray, quads: FloatArray) -> FloatArray:
     diff = np.linalg.norm(bgr[0] - bgr[1], axis=-1)  # (N, 4, T)
     c = np.median(diff, axis=2).min(axis=1)
     return c / (c + CONTRAST_SCALE)
-

@@ -100,4 +100,3 @@ def edge_field(image: np.ndarray, canny: tuple[float, float] = EDGE_CANNY) -> Ed
     if wi is None:
         raise InputError("image too small for edge detection", field="image")
     return EdgeField(edge_bins(wi, canny), wi.scale)
-

@@ -133,4 +133,3 @@ def direction_bin(u: np.ndarray) -> np.ndarray:
     """Orientation bin (see :func:`oriented_edges`) of unit direction vectors ``(K, 2)``."""
     ang = np.arctan2(u[:, 1], u[:, 0]) % np.pi
     return (np.floor(ang * (N_BINS / np.pi) + 0.5).astype(np.intp)) % N_BINS
-

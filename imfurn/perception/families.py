@@ -108,4 +108,3 @@ def side_triples(
         o = np.argpartition(-sig, MAX_TRIPLES)[:MAX_TRIPLES]
         h, v1, v2, s, sig = h[o], v1[o], v2[o], s[o], sig[o]
     return h, v1, v2, s, sig
-

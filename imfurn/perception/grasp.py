@@ -50,4 +50,3 @@ def grasp_supports(
     ex = np.maximum(0.0, a - wd / 2 - GRASP_MARGIN) + np.maximum(0.0, b - ht / 2 - GRASP_MARGIN)
     ex += np.maximum(0.0, GRASP_STANDOFF[0] - dn) + np.maximum(0.0, dn - GRASP_STANDOFF[1])
     return np.where(flat, 0.0, np.exp(-0.5 * (ex / GRASP_SIGMA) ** 2))
-

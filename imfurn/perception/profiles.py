@@ -17,6 +17,7 @@ from imfurn.perception.edges import N_BINS, EdgeMaps, direction_bin
 
 __all__ = ["LineProfiles", "extend_segments", "line_profiles", "refine_on_edges"]
 
+
 def refine_on_edges(segs: FloatArray, edges: EdgeMaps, *, tol: int = 2) -> np.ndarray:
     """Move each segment onto the edge pixels (of its direction) within ``tol`` px of it.
 
@@ -209,4 +210,3 @@ def extend_segments(
     out_t0 = np.where(has, np.minimum(out_t0, new_t0), out_t0)
     c, u = lp.c, lp.u
     return np.concatenate([c + out_t0[:, None] * u, c + out_t1[:, None] * u], axis=1)
-

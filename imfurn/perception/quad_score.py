@@ -164,4 +164,3 @@ def _between(
     a = np.searchsorted(v, qkey * span + qlo + margin, side="right")
     b = np.searchsorted(v, qkey * span + qhi - margin, side="left")
     return b > a
-

@@ -231,4 +231,3 @@ def _nms(corners: np.ndarray, score: np.ndarray, max_keep: int) -> np.ndarray:
         d2 = d[:, 0::2] ** 2 + d[:, 1::2] ** 2
         dead[cand[(d2 <= t * t).all(axis=1)]] = True
     return np.asarray(kept, dtype=np.intp)
-

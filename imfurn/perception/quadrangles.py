@@ -24,6 +24,7 @@ from imfurn.perception.segments import segments_work
 
 __all__ = ["QuadrangleResult", "detect_quadrangles", "quad_iou", "quadrangles"]
 
+
 @dataclass(frozen=True)
 class QuadrangleResult:
     """Quadrangle candidates of one image, best first (input pixel frame, see module doc).

@@ -92,7 +92,6 @@ def hough_segments(edges: EdgeMaps) -> FloatArray:
     return refine_on_edges(lines.reshape(-1, 4).astype(np.float64), edges)
 
 
-
 def _lsd(gray: np.ndarray) -> FloatArray:
     """Raw LSD segments ``(K, 4)`` float64 in the pixel-centre frame of ``gray``."""
     try:
@@ -103,7 +102,6 @@ def _lsd(gray: np.ndarray) -> FloatArray:
     if lines is None or len(lines) == 0:
         return np.zeros((0, 4))
     return lines.reshape(-1, 4).astype(np.float64) + _LSD_OFFSET
-
 
 
 def segments_work(

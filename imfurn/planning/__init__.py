@@ -8,6 +8,7 @@ Public API::
 
 The plan's figure is :func:`imfurn.report.plan` (the report sits above planning).
 """
+
 from imfurn.planning.plan import Plan
 from imfurn.planning.planner import (
     MAX_OPENING,
@@ -33,4 +34,3 @@ __all__ = [
     "convex_signed_distance",
     "furniture_pose",
 ]
-

@@ -46,9 +46,7 @@ class Obstacle(NamedTuple):
 
 def coal_transform(T_a_b: Pose) -> coal.Transform3s:
     """A 4x4 pose ``T_a_b`` as a coal transform."""
-    return coal.Transform3s(
-        np.ascontiguousarray(T_a_b[:3, :3]), np.ascontiguousarray(T_a_b[:3, 3])
-    )
+    return coal.Transform3s(np.ascontiguousarray(T_a_b[:3, :3]), np.ascontiguousarray(T_a_b[:3, 3]))
 
 
 class RobotCollisionModel:
@@ -117,9 +115,9 @@ class RobotCollisionModel:
             pin.forwardKinematics(full, self.data, qf)
             pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)
             # in the base frame; a drive with the arm held reuses it
-            self._last_T_base_geoms = np.array(
-                [M.homogeneous for M in self.gdata.oMg]
-            ).reshape(-1, 4, 4)
+            self._last_T_base_geoms = np.array([M.homogeneous for M in self.gdata.oMg]).reshape(
+                -1, 4, 4
+            )
             self._last_arm = arm.copy()
         return planar_pose(q[0], q[1], q[2]) @ self._last_T_base_geoms
 
@@ -147,10 +145,7 @@ class RobotCollisionModel:
         R, t = T_world_objects[:, :3, :3], T_world_objects[:, :3, 3]
         lo = np.array([o.lo for o in objects], dtype=np.float64)  # (O, 3)
         hi = np.array([o.hi for o in objects], dtype=np.float64)
-        local = (
-            np.einsum("kj,oji->oki", centers, R)
-            - np.einsum("oj,oji->oi", t, R)[:, None, :]
-        )
+        local = np.einsum("kj,oji->oki", centers, R) - np.einsum("oj,oji->oi", t, R)[:, None, :]
         out = np.maximum(lo[:, None, :] - local, local - hi[:, None, :])
         gap = np.linalg.norm(np.maximum(0.0, out), axis=2)  # (O, K)
         near = gap - self.radii[None, :] < reach

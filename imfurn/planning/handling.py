@@ -143,7 +143,14 @@ class Handling:
             ):
                 return q, ep, er, it
             u = whole_body_step(
-                J_, e, z if it == 0 else None, q[3:], lo, hi, r.drive.nu, cfg.damping,
+                J_,
+                e,
+                z if it == 0 else None,
+                q[3:],
+                lo,
+                hi,
+                r.drive.nu,
+                cfg.damping,
                 cfg.singular_eps,
             )
             scale = _step_scale(u, r.drive.nu, cfg.max_step)

@@ -124,7 +124,6 @@ def check_start(T_world_furniture: Pose, xy: Any, *, field: str = "q0") -> None:
         )
 
 
-
 def as_q(q: Any, nq: int, field: str) -> Config:
     """A finite configuration of shape ``(nq,)``; InputError naming ``field`` otherwise."""
     try:

@@ -187,9 +187,9 @@ class Manipulability:
         self._hid = robot.frame_id(robot.ee_frame)
         self.motions = trial_motions(robot.drive, self.trial_step)
         # the moved base frames of the trials (row k-1 for trial k): cos, sin, xy, turn
-        T_base_newbases = np.array(
-            [self._motion_pose(mo) for mo in self.motions[1:]]
-        ).reshape(-1, 4, 4)
+        T_base_newbases = np.array([self._motion_pose(mo) for mo in self.motions[1:]]).reshape(
+            -1, 4, 4
+        )
         self._trial_frames = (
             T_base_newbases[:, 0, 0].copy(),
             T_base_newbases[:, 1, 0].copy(),

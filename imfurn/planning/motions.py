@@ -87,9 +87,7 @@ def drive(base: Base, q0: Config, path: Points2, heading: float) -> list[Config]
             qn = start.copy()
             qn[:2] = a + seg * (i / n)
             if base.holonomic:
-                qn[2] = start[2] + wrap_angle(heading - start[2]) * (i / n) / max(
-                    1, len(path) - 1
-                )
+                qn[2] = start[2] + wrap_angle(heading - start[2]) * (i / n) / max(1, len(path) - 1)
             out.append(qn)
         q = out[-1].copy()
     add_turn(heading)

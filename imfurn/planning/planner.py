@@ -101,9 +101,7 @@ class Planner:
         self.kin = HandKinematics(robot)
         self.manip = Manipulability(robot, cfg.error, mode=cfg.c_mode)
         self._fast_manip = (
-            self.manip
-            if cfg.c_mode == "fast"
-            else Manipulability(robot, cfg.error, mode="fast")
+            self.manip if cfg.c_mode == "fast" else Manipulability(robot, cfg.error, mode="fast")
         )
         self.reach = ArmReach(robot, cfg.ik_iters)
         self.handling = Handling(

@@ -73,8 +73,7 @@ class TaskGeometry:
                 )
             if float(np.hypot(*(C[1, :2] - C[0, :2]))) < 1e-3:
                 raise InputError(
-                    "the board's top edge (corners 0 to 1) must be at least 1 mm wide "
-                    "horizontally",
+                    "the board's top edge (corners 0 to 1) must be at least 1 mm wide horizontally",
                     field="board.corners",
                 )
             return C, False

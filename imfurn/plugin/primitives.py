@@ -243,8 +243,8 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
         right = np.cross(approach, up)
         params["hinge_side"] = "right" if float(-rel[i0] @ right) > 0 else "left"
         params["hinge_approach_deg"] = float(np.degrees(angle_between(-rel[i0], approach)))
-    held = (
-        radius >= max_radius * (1 - BOUND_TOLERANCE) or radius <= min_radius * (1 + BOUND_TOLERANCE)
+    held = radius >= max_radius * (1 - BOUND_TOLERANCE) or radius <= min_radius * (
+        1 + BOUND_TOLERANCE
     )
     return KindFit(
         joint_type="revolute",

@@ -30,7 +30,6 @@ _GREEN, _RED, _YELLOW, _CYAN, _GREY = (
 _MAX_PX = 1e9
 
 
-
 def write_png(path: str | Path, image: np.ndarray, what: str = "figure") -> Path:
     """Write the BGR ``image`` as a PNG to ``path`` atomically (whatever its suffix says)."""
     try:
@@ -83,8 +82,9 @@ def _bgr(image: np.ndarray) -> np.ndarray:
     im = np.asarray(image)
     channels = im.shape[2] if im.ndim == 3 else 1
     if im.dtype != np.uint8 or im.ndim not in (2, 3) or channels not in (1, 3, 4) or im.size == 0:
-        raise InputError(f"expected an 8-bit (H, W[, 1|3|4]) image, got {im.dtype} {im.shape}",
-                         field="images")
+        raise InputError(
+            f"expected an 8-bit (H, W[, 1|3|4]) image, got {im.dtype} {im.shape}", field="images"
+        )
     if im.ndim == 2 or im.shape[2] == 1:
         return cv2.cvtColor(im.reshape(im.shape[:2]), cv2.COLOR_GRAY2BGR)
     if im.shape[2] == 4:

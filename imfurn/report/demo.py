@@ -64,9 +64,12 @@ def start_pose(
         c, s = math.cos(phi), math.sin(phi)
         cand = q.copy()
         cand[:3] = (x - back * c - side * s, y - back * s + side * c, phi + turn)
-        free = world_map is None or world_map.empty or float(
-            world_map.signed_distance(cand[None, :2])[0]
-        ) > robot.spec.footprint_radius + 0.1
+        free = (
+            world_map is None
+            or world_map.empty
+            or float(world_map.signed_distance(cand[None, :2])[0])
+            > robot.spec.footprint_radius + 0.1
+        )
         if free:
             return cand
     return q
@@ -86,8 +89,9 @@ def _fit_error(model: Any, truth: Any) -> tuple[float, str]:
     def foot(origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
         return origin + ((grasp - origin) @ axis) * axis
 
-    return float(np.linalg.norm(foot(art.origin, art.axis) - foot(true.origin, true.axis))
-                 * 1000), "mm"
+    return float(
+        np.linalg.norm(foot(art.origin, art.axis) - foot(true.origin, true.axis)) * 1000
+    ), "mm"
 
 
 class _KindRun:
@@ -95,11 +99,20 @@ class _KindRun:
     go to ``out/<kind>/``."""
 
     def __init__(
-        self, res: DemoResult, robot: MobileManipulator, seed: int, out: Path,
-        progress: Progress, store: Any,
+        self,
+        res: DemoResult,
+        robot: MobileManipulator,
+        seed: int,
+        out: Path,
+        progress: Progress,
+        store: Any,
     ) -> None:
         self.res, self.robot, self.seed, self.progress, self.store = (
-            res, robot, seed, progress, store
+            res,
+            robot,
+            seed,
+            progress,
+            store,
         )
         self.kind = res.kind
         self.dir = out / res.kind
@@ -151,8 +164,9 @@ class _KindRun:
         board = model.board
         res.candidates = (board.n_candidates, board.n_kept)
         if board.width is not None and board.height is not None:
-            res.board_error_mm = 1000 * max(abs(board.width - truth.board.width),
-                                            abs(board.height - truth.board.height))
+            res.board_error_mm = 1000 * max(
+                abs(board.width - truth.board.width), abs(board.height - truth.board.height)
+            )
         return model
 
     def export(self, model: Any, session: Any) -> None:
@@ -193,8 +207,9 @@ class _KindRun:
         res.opening_s = plan.timings.get("opening")
         plan.save(self.dir / "plan.json")
         res.files["plan"] = str(self.dir / "plan.json")
-        res.files["plan_figure"] = str(plan_figure(plan, model, self.dir / "plan.png",
-                                                   world_map=scene.world_map))
+        res.files["plan_figure"] = str(
+            plan_figure(plan, model, self.dir / "plan.png", world_map=scene.world_map)
+        )
         return plan, scene
 
     def execute(self, plan: Any, scene: Any) -> None:
@@ -217,8 +232,16 @@ class _KindRun:
         res.stage = "done"
 
 
-_COLUMNS = ("kind", "fit error", "board size error", "candidates", "planning", "opened",
-            "placed", "success")
+_COLUMNS = (
+    "kind",
+    "fit error",
+    "board size error",
+    "candidates",
+    "planning",
+    "opened",
+    "placed",
+    "success",
+)
 
 
 def _cells(r: DemoResult) -> list[str]:
@@ -231,8 +254,10 @@ def _cells(r: DemoResult) -> list[str]:
         pt += f" (opening {r.opening_s * 1000:.0f} ms)"
     op = "-" if r.opened is None else f"{100 * r.opened:.0f}%"
     ok = "yes" if r.ok else f"no ({r.stage}: {r.reason})"
-    placed = "no" if not r.placed else (
-        "yes" if not r.store_touches else f"yes, {r.store_touches} poses touch"
+    placed = (
+        "no"
+        if not r.placed
+        else ("yes" if not r.store_touches else f"yes, {r.store_touches} poses touch")
     )
     return [r.kind, fe, be, cand, pt, op, placed, ok]
 
@@ -267,20 +292,25 @@ def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> st
     for r in results:
         parts.append("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in _cells(r)) + "</tr>")
     parts.append("</table>")
-    captions = {"teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
-                "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
-                "plan_figure": "Plan: base path, furniture at several openings, clearance and C"}
+    captions = {
+        "teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
+        "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
+        "plan_figure": "Plan: base path, furniture at several openings, clearance and C",
+    }
     for r in results:
         parts.append(f"<h2>{_e(r.kind)}</h2>")
         if r.reason:
             parts.append(f"<p><b>{_e(r.stage)}</b>: {_e(r.reason)}</p>")
         for key, cap in captions.items():
             if key in r.files:
-                parts.append(f"<figure><img src='{_href(r.files[key], out)}'><figcaption>"
-                             f"{_e(cap)}</figcaption></figure>")
+                parts.append(
+                    f"<figure><img src='{_href(r.files[key], out)}'><figcaption>"
+                    f"{_e(cap)}</figcaption></figure>"
+                )
         links = [(k, v) for k, v in r.files.items() if k not in captions and k != "store"]
-        parts.append("<p>" + " · ".join(
-            f"<a href='{_href(v, out)}'>{_e(k)}</a>" for k, v in links) + "</p>")
+        parts.append(
+            "<p>" + " · ".join(f"<a href='{_href(v, out)}'>{_e(k)}</a>" for k, v in links) + "</p>"
+        )
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -313,8 +343,10 @@ def run_demo(
     todo = list(kinds) if kinds else sorted(known)
     for k in todo:
         reg.owner(k)  # UnknownKind, listing the known ones
-    spec = robot if isinstance(robot, RobotSpec) else (
-        RobotSpec.load(robot) if robot is not None else bundled_robot_spec()
+    spec = (
+        robot
+        if isinstance(robot, RobotSpec)
+        else (RobotSpec.load(robot) if robot is not None else bundled_robot_spec())
     )
     model = MobileManipulator(spec)
     out = Path(out)
@@ -323,8 +355,9 @@ def run_demo(
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:  # under a regular file, read-only, name too long
-        raise OutputError(f"cannot make the report folder {str(out)!r}: "
-                          f"{exc.strerror or exc}") from exc
+        raise OutputError(
+            f"cannot make the report folder {str(out)!r}: {exc.strerror or exc}"
+        ) from exc
     say = progress or (lambda _m: None)
     store = ModelStore(out / "models.db")
     results = []
@@ -345,4 +378,3 @@ def run_demo(
 def summary_table(results: Sequence[DemoResult]) -> str:
     """The printed summary (Markdown)."""
     return _table(results)
-

@@ -78,12 +78,19 @@ def plan_figure(
 
     from imfurn.planning.planner import TaskGeometry
 
-    task = TaskGeometry(model, np.asarray(plan.T_world_furniture, dtype=np.float64),
-                        registry or default_registry())
+    task = TaskGeometry(
+        model, np.asarray(plan.T_world_furniture, dtype=np.float64), registry or default_registry()
+    )
     fig = Figure(figsize=(12, 6.5))
     ax = fig.add_axes((0.05, 0.08, 0.5, 0.84))
-    _draw_top_view(ax, plan, task, world_map,
-                   footprint_radius if footprint_radius is not None else 0.3, n_boards)
+    _draw_top_view(
+        ax,
+        plan,
+        task,
+        world_map,
+        footprint_radius if footprint_radius is not None else 0.3,
+        n_boards,
+    )
     _draw_streams(fig, plan)
 
     def write(tmp: Path) -> None:

@@ -39,4 +39,3 @@ __all__ = [
     "example_robot_data_dir",
     "resolve_urdf",
 ]
-

@@ -137,9 +137,7 @@ def _add_extra_frames(model: pin.Model, spec: RobotSpec) -> None:
         pid = model.getFrameId(mount.parent)
         parent = model.frames[pid]
         placement = parent.placement * pin.SE3(mount.placement())
-        model.addFrame(
-            pin.Frame(fname, parent.parentJoint, pid, placement, pin.FrameType.OP_FRAME)
-        )
+        model.addFrame(pin.Frame(fname, parent.parentJoint, pid, placement, pin.FrameType.OP_FRAME))
 
 
 def _check_named_frames(model: pin.Model, spec: RobotSpec, path: Path) -> None:

@@ -353,8 +353,6 @@ def bundled_robot_spec() -> RobotSpec:
     return RobotSpec.load(_PACKAGE_DIR / "robots" / BUNDLED_SPEC)
 
 
-
-
 def spec_reference(spec: RobotSpec) -> str:
     """How a session refers to ``spec``: ``package://imfurn/<path>`` for a spec shipped inside
     the imfurn package, else the spec's file path (absolute)."""

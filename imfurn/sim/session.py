@@ -169,7 +169,11 @@ def _handle_position(
     art_c = reg.articulation_for_board(
         kind,
         BoardGeometry(
-            width=w, height=h, thickness=probe.thickness, handle=(0.0, hz), depth=0.45,
+            width=w,
+            height=h,
+            thickness=probe.thickness,
+            handle=(0.0, hz),
+            depth=0.45,
             variant=probe.variant,
         ),
     )
@@ -379,9 +383,7 @@ class _Job:
         the camera does not see the random board or the teacher cannot (or hardly) open it."""
         reg, rng = self.reg, self.rng
         if self.furniture is None:
-            spec, board, art = random_furniture(
-                self.kind, rng, registry=reg, variant=self.variant
-            )
+            spec, board, art = random_furniture(self.kind, rng, registry=reg, variant=self.variant)
         else:
             var = self.variant if self.variant is not None else self.info.variants[0]
             spec = self.furniture
@@ -397,8 +399,14 @@ class _Job:
             if not in_image(self.k, T_world_camera0, furn.board_corners_world(0.0), 10.0):
                 raise Unreachable("the camera does not see the whole board")
         log, teach = simulate_teaching(
-            self.model, furn, art, opening=min(target, q_hi), rng=rng, robot_ref=self.ref,
-            style=self.style, intrinsics=self.k,
+            self.model,
+            furn,
+            art,
+            opening=min(target, q_hi),
+            rng=rng,
+            robot_ref=self.ref,
+            style=self.style,
+            intrinsics=self.k,
         )
         if self.furniture is None and teach.opening < _MIN_OPENED * teach.requested_opening:
             # the person could hardly move it from where the robot stands: they would not
@@ -473,8 +481,9 @@ def _capture(
 
 def _check_seed(seed: object) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
-        raise InputError(f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}",
-                         field="seed")
+        raise InputError(
+            f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}", field="seed"
+        )
 
 
 def simulate_session(

@@ -107,8 +107,10 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> Seeds:
     mpath = root / "model.json"
     mpath.write_text(model.model_dump_json(indent=1) + "\n", encoding="utf-8")
     world = Map2D(
-        polygons=[[[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]],
-                  [[-0.5, 1.8], [0.5, 1.8], [0.5, 2.2], [-0.5, 2.2]]],
+        polygons=[
+            [[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]],
+            [[-0.5, 1.8], [0.5, 1.8], [0.5, 2.2], [-0.5, 2.2]],
+        ],
         heights=[None, 0.8],
     )
     map_path = root / "map.json"

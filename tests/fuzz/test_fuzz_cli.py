@@ -32,8 +32,12 @@ def fuzz(n: int) -> settings:
         derandomize=True,
         database=None,
         deadline=None,
-        suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
-                               HealthCheck.data_too_large, HealthCheck.large_base_example],
+        suppress_health_check=[
+            HealthCheck.function_scoped_fixture,
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.large_base_example,
+        ],
     )
 
 
@@ -87,14 +91,21 @@ def test_fit_track_files(seeds: Seeds, tmp_path: Path, data: st.DataObject) -> N
     text = data.draw(track_text(seeds.track.read_text()))
     f = tmp_path / "track.csv"
     f.write_text(text, encoding="utf-8", errors="surrogateescape")
-    flags = data.draw(st.sampled_from([[], ["--json"], ["--kind", "drawer"],
-                                       ["--approach", "-1,0,0"]]))
+    flags = data.draw(
+        st.sampled_from([[], ["--json"], ["--kind", "drawer"], ["--approach", "-1,0,0"]])
+    )
     assert_clean(run_cli(["fit-track", str(f), *flags]), f"fit-track of {text[:200]!r}")
 
 
 @fuzz(200)
-@given(approach=st.one_of(st.text(max_size=30), st.sampled_from(
-    ["-1,0,0", "0,0,0", "nan,0,0", "1e308,1e308,1e308", "1,2", "1,2,3,4", ",,", "-0,-0,-1"])))
+@given(
+    approach=st.one_of(
+        st.text(max_size=30),
+        st.sampled_from(
+            ["-1,0,0", "0,0,0", "nan,0,0", "1e308,1e308,1e308", "1,2", "1,2,3,4", ",,", "-0,-0,-1"]
+        ),
+    )
+)
 def test_fit_track_vector_flags(seeds: Seeds, approach: str) -> None:
     o = run_cli(["fit-track", str(seeds.track), "--approach", approach, "--up", "0,0,1"])
     assert_clean(o, f"--approach {approach!r}")
@@ -187,13 +198,30 @@ def test_map_plan(seeds: Seeds, tmp_path: Path, data: st.DataObject) -> None:
 
 
 @fuzz(120)
-@given(pose=st.lists(st.sampled_from(["0", "-1.2", "1e6", "nan", "inf", "1e300", "3.14", "",
-                                      "-0", "1e-300"]), min_size=1, max_size=4),
-       flag=st.sampled_from(["--furniture-pose", "--start", "--opening", "--steps"]))
+@given(
+    pose=st.lists(
+        st.sampled_from(["0", "-1.2", "1e6", "nan", "inf", "1e300", "3.14", "", "-0", "1e-300"]),
+        min_size=1,
+        max_size=4,
+    ),
+    flag=st.sampled_from(["--furniture-pose", "--start", "--opening", "--steps"]),
+)
 def test_plan_flags(seeds: Seeds, tmp_path: Path, pose: list[str], flag: str) -> None:
     value = ",".join(pose) if flag in ("--furniture-pose", "--start") else pose[0]
-    argv = ["plan", str(seeds.model), "--furniture-pose", "1.6,0,3.14159", "--steps", "5",
-            "--figure", "none", "--out", str(tmp_path / "p.json"), flag, value]
+    argv = [
+        "plan",
+        str(seeds.model),
+        "--furniture-pose",
+        "1.6,0,3.14159",
+        "--steps",
+        "5",
+        "--figure",
+        "none",
+        "--out",
+        str(tmp_path / "p.json"),
+        flag,
+        value,
+    ]
     assert_clean(run_cli(argv, timeout=120), f"{flag} {value}")
 
 
@@ -221,17 +249,30 @@ def test_robot_spec(seeds: Seeds, tmp_path: Path, data: st.DataObject) -> None:
 
 
 @fuzz(160)
-@given(furniture_id=st.one_of(st.text(max_size=40), st.sampled_from(HOSTILE[18:26])),
-       version=st.one_of(st.integers(-(2**70), 2**70).map(str), st.text(max_size=10)))
+@given(
+    furniture_id=st.one_of(st.text(max_size=40), st.sampled_from(HOSTILE[18:26])),
+    version=st.one_of(st.integers(-(2**70), 2**70).map(str), st.text(max_size=10)),
+)
 def test_store_ids_and_versions(
     seeds: Seeds, tmp_path: Path, furniture_id: str, version: str
 ) -> None:
     db = tmp_path / "store.db"
-    assert_clean(run_cli(["store", "put", str(db), furniture_id, str(seeds.model)]),
-                 f"put {furniture_id!r}")
+    assert_clean(
+        run_cli(["store", "put", str(db), furniture_id, str(seeds.model)]), f"put {furniture_id!r}"
+    )
     assert_clean(run_cli(["store", "history", str(db), furniture_id]), "history")
-    o = run_cli(["store", "get", str(db), furniture_id, "--version", version,
-                 "--out", str(tmp_path / "got.json")])
+    o = run_cli(
+        [
+            "store",
+            "get",
+            str(db),
+            furniture_id,
+            "--version",
+            version,
+            "--out",
+            str(tmp_path / "got.json"),
+        ]
+    )
     assert_clean(o, f"get {furniture_id!r} --version {version!r}")
 
 
@@ -266,6 +307,9 @@ def test_store_file(store_bytes: bytes, tmp_path: Path, data: st.DataObject) -> 
             assume(False)
         finally:
             con.close()
-    for argv in (["store", "list", str(db)], ["store", "history", str(db), "drawer-1"],
-                 ["store", "get", str(db), "drawer-1", "--out", str(tmp_path / "g.json")]):
+    for argv in (
+        ["store", "list", str(db)],
+        ["store", "history", str(db), "drawer-1"],
+        ["store", "get", str(db), "drawer-1", "--out", str(tmp_path / "g.json")],
+    ):
         assert_clean(run_cli(argv), " ".join(argv[:2]))

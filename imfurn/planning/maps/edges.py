@@ -31,8 +31,21 @@ class Edges:
     """All edges of a set of polygons, packed for vectorised distance queries."""
 
     __slots__ = (
-        "a", "ab", "ab2", "ay", "by", "starts", "poly", "n", "sizes", "scale",
-        "_samples", "_poly_samples", "_poly_buckets", "_edge_buckets", "_box",
+        "a",
+        "ab",
+        "ab2",
+        "ay",
+        "by",
+        "starts",
+        "poly",
+        "n",
+        "sizes",
+        "scale",
+        "_samples",
+        "_poly_samples",
+        "_poly_buckets",
+        "_edge_buckets",
+        "_box",
     )
 
     def __init__(self, polygons: Sequence[FloatArray]) -> None:
@@ -164,9 +177,7 @@ class Edges:
             d2_best[i : i + step] = d2[np.arange(len(Q)), k]
         return e_best, d2_best
 
-    def _nearest(
-        self, P: FloatArray, samples: Samples
-    ) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    def _nearest(self, P: FloatArray, samples: Samples) -> tuple[npt.NDArray[np.intp], FloatArray]:
         """The first nearest edge among ``samples.edges`` and its squared distance for every
         point of ``P`` -- what :meth:`_dense_nearest` gives, from the edges of the nearest
         samples: the nearest sample's edge bounds the distance ``u``; every edge as near

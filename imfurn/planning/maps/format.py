@@ -195,8 +195,9 @@ def check_grid(grid: Any) -> None:
         raise InputError(str(exc), field="grid.origin") from None
     r = grid.resolution
     if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-        raise InputError(f"resolution must be finite and positive (m), got {r!r}",
-                         field="grid.resolution")
+        raise InputError(
+            f"resolution must be finite and positive (m), got {r!r}", field="grid.resolution"
+        )
     try:
         for key in ("rows", "data"):
             val = getattr(grid, key)

@@ -47,8 +47,9 @@ def as_polygon(poly: Any, where: str) -> FloatArray:
     try:
         arr = np.asarray(poly, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"a polygon must be a (k >= 3, 2) array of numbers: {exc}",
-                         field=where) from None
+        raise InputError(
+            f"a polygon must be a (k >= 3, 2) array of numbers: {exc}", field=where
+        ) from None
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 3:
         raise InputError(f"a polygon must be (k >= 3, 2), got shape {arr.shape}", field=where)
     if not np.all(np.isfinite(arr)):
@@ -67,9 +68,7 @@ def checked_polygons(
     out: list[FloatArray] = []
     for i, p in enumerate(polygons, start=first):
         if i >= limits.MAX_MAP_OBJECTS:
-            raise InputError(
-                f"a map holds at most {limits.MAX_MAP_OBJECTS} obstacles", field=where
-            )
+            raise InputError(f"a map holds at most {limits.MAX_MAP_OBJECTS} obstacles", field=where)
         field = f"{where}[{i}]"
         arr = as_polygon(p, field)
         vertices += len(arr)
@@ -98,16 +97,18 @@ def names_heights(
         raise InputError("names and heights need one entry per polygon", field="polygons")
     for i, name in enumerate(names_t):
         if not isinstance(name, str):
-            raise InputError(f"a name must be a string, got {type(name).__name__}",
-                             field=f"names[{i}]")
+            raise InputError(
+                f"a name must be a string, got {type(name).__name__}", field=f"names[{i}]"
+            )
     out: list[float | None] = []
     for i, h in enumerate(heights_t):
         if h is not None:
             try:
                 h = float(h)
             except (TypeError, ValueError):
-                raise InputError(f"a height must be a number or None, got {h!r}",
-                                 field=f"heights[{i}]") from None
+                raise InputError(
+                    f"a height must be a number or None, got {h!r}", field=f"heights[{i}]"
+                ) from None
             if not (math.isfinite(h) and h > 0.0):
                 raise InputError(
                     f"a height must be finite and positive (m) or None (full height), got {h}",
@@ -173,8 +174,10 @@ def first_not_simple(polys: Sequence[FloatArray]) -> tuple[int, str] | None:
         ei, ej = ei[keep], ej[keep]
         m = len(members)
         meet = _segments_meet(
-            V[:, ei].reshape(-1, 2), W[:, ei].reshape(-1, 2),
-            V[:, ej].reshape(-1, 2), W[:, ej].reshape(-1, 2),
+            V[:, ei].reshape(-1, 2),
+            W[:, ei].reshape(-1, 2),
+            V[:, ej].reshape(-1, 2),
+            W[:, ej].reshape(-1, 2),
         ).reshape(m, len(ei))
         for r in np.flatnonzero(dup | fold | meet.any(axis=1)):
             i = members[int(r)]

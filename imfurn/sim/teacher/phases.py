@@ -202,9 +202,7 @@ def _opening_schedule(lead: Lead, opening: float) -> tuple[FloatArray, int]:
     """The furniture's joint coordinate at every integration step of the opening (holds at
     both ends, a bell-shaped speed, maybe a pause), and the logging periods held at the end."""
     rng, style = lead.rng, lead.style
-    pts = np.array(
-        [lead.T_world_handle(float(q))[:3, 3] for q in np.linspace(0.0, opening, 60)]
-    )
+    pts = np.array([lead.T_world_handle(float(q))[:3, 3] for q in np.linspace(0.0, opening, 60)])
     L = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
     n_open = max(4, int(math.ceil(L / rng.uniform(*style.opening_speed) / lead.period)))
     pause = lead.pause(3, style.pause_prob) * SUBSTEPS
@@ -232,9 +230,7 @@ class _Pull:
         lead = self.lead
         lead.clearance.set_q(q)
         T = lead.T_world_handle(q) if T_offset is None else lead.T_world_handle(q) @ T_offset
-        return whole_body(
-            lead.robot, lead.rec, T, lead.clearance, iters, self.theta_ref, 0.3, 0.3
-        )
+        return whole_body(lead.robot, lead.rec, T, lead.clearance, iters, self.theta_ref, 0.3, 0.3)
 
     def _blocked(self, qf: float, q_good: Config) -> bool:
         """A person stops when the board would hit the robot or the arm is at its stops."""

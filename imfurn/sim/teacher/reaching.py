@@ -139,7 +139,11 @@ def _clearance_task(rec: Recorder, clearance: Clearance, phi: float) -> FloatArr
 
 
 def _limited_step(
-    robot: MobileManipulator, J: FloatArray, e: FloatArray, z: FloatArray, w: FloatArray,
+    robot: MobileManipulator,
+    J: FloatArray,
+    e: FloatArray,
+    z: FloatArray,
+    w: FloatArray,
     th: FloatArray,
 ) -> FloatArray:
     """(nu,) weighted damped least-squares step towards the hand error ``e`` with ``z`` in
@@ -172,9 +176,7 @@ def _push_if_clear(rec: Recorder, clearance: Clearance, u: FloatArray, phi: floa
     """Push the base by its part of the step ``u`` unless that runs it into the furniture."""
     fwd, lft, dphi = body_push(rec.drive, phi, u)
     nxt = advance(rec.base, fwd, lft, dphi, rec.drive)
-    if abs(fwd) + abs(lft) + abs(dphi) > 0.0 and clearance(nxt) >= min(
-        0.0, clearance(rec.base)
-    ):
+    if abs(fwd) + abs(lft) + abs(dphi) > 0.0 and clearance(nxt) >= min(0.0, clearance(rec.base)):
         rec.move(fwd, lft, dphi)
 
 

@@ -35,8 +35,11 @@ def _inputs(drive: Base, phi: float, forward: float, left: float, dphi: float) -
         return np.array([forward, dphi])
     m = phi + 0.5 * dphi
     return np.array(
-        [forward * math.cos(m) - left * math.sin(m), forward * math.sin(m) + left * math.cos(m),
-         dphi]
+        [
+            forward * math.cos(m) - left * math.sin(m),
+            forward * math.sin(m) + left * math.cos(m),
+            dphi,
+        ]
     )
 
 
