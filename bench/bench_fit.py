@@ -14,6 +14,11 @@ Modes: how much the fitter is told besides positions.
   approach       the approach direction given
   gripper        orientations and the gripper signal
   positions      positions alone (approach inferred from the insertion)
+
+Positions-only section: positions alone, with the approach given within ±5° (the true one
+turned about the vertical by a random angle up to 5°) and without it — per kind, and for the
+motions no kind explains (imfurn.sim.negatives: random walk, 2 cm circle, 3 m pull, vertical
+lift, flap about a horizontal hinge), which must be refused.
 """
 
 from __future__ import annotations
@@ -31,7 +36,8 @@ import numpy as np  # noqa: E402
 
 import imfurn  # noqa: E402
 from imfurn.errors import NoKindFits  # noqa: E402
-from imfurn.geometry import axis_angle_to  # noqa: E402
+from imfurn.geometry import axis_angle_to, rotation_about  # noqa: E402
+from imfurn.sim.negatives import NEGATIVE_MOTIONS, negative_track  # noqa: E402
 from imfurn.sim.synthetic import synthetic_track  # noqa: E402
 
 KINDS = ("drawer", "sliding_door", "rotating_door")
@@ -85,6 +91,87 @@ def run(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
     }
 
 
+POSITIONS_MODES = ("approach ±5°", "none")
+
+
+def _perturbed(approach: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``approach`` turned about the vertical by a random angle of up to 5°."""
+    return rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.uniform(-5, 5))) @ approach
+
+
+def run_positions(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
+    """Positions alone: right kind %, and the handling bounds' error (samples)."""
+    rng = np.random.default_rng([seed, KINDS.index(kind), 7])
+    right, bound_err = 0, []
+    for _ in range(n):
+        st = synthetic_track(kind, rng)
+        kw: dict = {"times": st.times}
+        if mode != "none":
+            kw["approach"] = _perturbed(st.approach, rng)
+        try:
+            an = imfurn.analyse_track(st.positions, **kw)
+        except NoKindFits:
+            continue
+        if an.articulation.kind != kind:
+            continue
+        right += 1
+        (s, e), (ts, te) = an.phases.handle, st.phases.handle
+        bound_err.append(max(abs(s - ts), abs(e - te)))
+    return {"right": 100.0 * right / n, **_spread(bound_err)}
+
+
+def run_negative(motion: str, mode: str, n: int, seed: int) -> tuple[float, dict[str, int]]:
+    """Motions no kind explains: % refused, and what the others were taken for."""
+    rng = np.random.default_rng([seed, 100 + NEGATIVE_MOTIONS.index(motion)])
+    refused, taken = 0, {}
+    for _ in range(n):
+        t = negative_track(motion, rng)
+        kw: dict = {"times": t.times}
+        if mode != "none":
+            kw["approach"] = _perturbed(t.approach, rng)
+        try:
+            k = imfurn.analyse_track(t.positions, **kw).articulation.kind
+        except NoKindFits:
+            refused += 1
+            continue
+        taken[k] = taken.get(k, 0) + 1
+    return 100.0 * refused / n, taken
+
+
+def _spread(x: list[float]) -> dict[str, float]:
+    if not x:
+        return {"median": float("nan"), "p95": float("nan"), "worst": float("nan")}
+    return {
+        "median": float(np.median(x)),
+        "p95": float(np.percentile(x, 95)),
+        "worst": float(np.max(x)),
+    }
+
+
+def positions_only(n: int, seed: int) -> None:
+    print(
+        "\nPositions only (no orientations, no gripper)\n"
+        "\n| approach | kind | right kind % | bounds err. median / p95 / worst (samples) |"
+        "\n|---|---|---|---|"
+    )
+    for mode in POSITIONS_MODES:
+        for kind in KINDS:
+            r = run_positions(kind, mode, n, seed)
+            print(
+                f"| {mode} | {kind} | {r['right']:.0f} | {r['median']:.0f} / {r['p95']:.0f} "
+                f"/ {r['worst']:.0f} |"
+            )
+    print(
+        "\nNegatives: motions no kind explains, positions only\n"
+        "\n| approach | motion | refused % | taken for |\n|---|---|---|---|"
+    )
+    for mode in POSITIONS_MODES:
+        for motion in NEGATIVE_MOTIONS:
+            pct, taken = run_negative(motion, mode, n, seed)
+            other = ", ".join(f"{k} {v}" for k, v in sorted(taken.items())) or "-"
+            print(f"| {mode} | {motion} | {pct:.0f} | {other} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=100, help="cases per kind and mode")
@@ -103,6 +190,8 @@ def main() -> None:
                 f"| {mode} | {kind} | {r['right']:.0f} | {r['dir']:.2f} | {r['hinge']:.1f} "
                 f"| {r['radius']:.1f} | {r['bound']:.0f} | {r['ms']:.1f} |"
             )
+
+    positions_only(args.n, args.seed)
 
     # the speed figure of the issue: fitting 300 samples of a handling phase
     rng = np.random.default_rng(args.seed)

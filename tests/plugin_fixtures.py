@@ -225,3 +225,95 @@ MISBEHAVING = """
 def misbehaving(mode: str, name: str = "zz") -> str:
     """The source of a plugin module providing kind ``name`` that misbehaves as ``mode``."""
     return MISBEHAVING.replace("{mode}", mode).replace('"{name}"', repr(name))
+
+
+#: A plugin whose fit hook is misspelled ``imfurn_fitt``: pluggy's check of pending hooks
+#: rejects it.
+MISSPELLED_HOOK = (
+    GOOD
+    + """
+    @hookimpl
+    def imfurn_fitt(kind, track):
+        return None
+"""
+)
+
+#: Two kinds in one old-style plugin, ``{name}`` valid and ``{name}_bad`` not (its joint type).
+ONE_BAD_OF_TWO = """
+    from imfurn.plugin.hookspecs import hookimpl
+    from imfurn.models import KindInfo
+
+    @hookimpl
+    def imfurn_kinds():
+        return [
+            KindInfo(name="{name}", joint_type="prismatic", description="good", motion="none"),
+            {"name": "{name}_bad", "joint_type": "twisting", "description": "bad"},
+        ]
+"""
+
+#: The declare-once pattern: kind ``{name}`` as a :class:`imfurn.plugin.Kind` (a losing
+#: horizontal line, a drawer's board), and ``{name}_bad``, a second kind of the same module
+#: whose description is invalid.
+NEW_STYLE = """
+    import dataclasses
+
+    import numpy as np
+    from imfurn.geometry import prismatic_motion
+    from imfurn.models import Articulation
+    from imfurn.plugin import Kind, register_kind
+    from imfurn.plugin.primitives import horizontal_line
+
+
+    @register_kind
+    class Good(Kind):
+        name = "{name}"
+        joint_type = "prismatic"
+        description = "declared once"
+        motion = "a horizontal line"
+        priors = {"max_travel": 1.0}
+
+        def fit(self, track):
+            return dataclasses.replace(horizontal_line(track), log_prior=-50.0)
+
+        def board_motion(self, articulation, q):
+            return prismatic_motion(articulation.axis, q)
+
+        def articulation_for_board(self, board):
+            return Articulation(kind=self.name, joint_type="prismatic", frame="board",
+                                axis=[1.0, 0, 0], origin=[0.0, *board.handle],
+                                q_range=(0.0, 0.3), rms=0.0, n_samples=0, n_inliers=0,
+                                log_likelihood=0.0, n_params=3, bic=0.0)
+
+
+    @register_kind
+    class Bad(Kind):
+        name = "{name}_bad"
+        joint_type = "twisting"
+        description = "not a joint type"
+"""
+
+#: Kind ``{name}`` whose fit draws heavily from its generator before answering an implausible
+#: fit far worse than any other kind's (so it changes no other kind's score).
+GREEDY = (
+    GOOD
+    + """
+    from imfurn.plugin.scoring import KindFit
+
+    @hookimpl
+    def imfurn_fit(kind, track):
+        if kind != "{name}":
+            return None
+        track.rng.random(10_000)
+        track.rng.integers(0, 1000, size=777)
+        n = track.n
+        return KindFit(joint_type="prismatic", axis=np.array([1.0, 0.0, 0.0]),
+                       origin=np.zeros(3), residuals=np.full(n, 0.5),
+                       q=np.linspace(0.0, 1.0, n), n_params=2, reason="never plausible")
+
+    @hookimpl
+    def imfurn_board_motion(articulation, q):
+        if articulation.kind != "{name}":
+            return None
+        return np.eye(4)
+"""
+)

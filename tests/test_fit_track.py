@@ -226,7 +226,9 @@ def test_hinge_from_noisy_turning_beats_the_hinge_from_positions_alone():
         errs_both.append(np.hypot(*both.origin[:2]))
         errs_pos.append(np.hypot(*pos.origin[:2]))
     assert np.median(errs_both) < 0.8 * np.median(errs_pos)
-    assert np.median(errs_both) < 0.006
+    # 2 x the position noise: the median over 100 seeds is 7.4 mm (a bound of 6 mm held only
+    # for these 20 seeds, and moved with the per-kind random generators)
+    assert np.median(errs_both) < 0.010
 
 
 def test_insertion_direction_ignores_the_curved_approach_and_outliers():

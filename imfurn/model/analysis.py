@@ -9,7 +9,7 @@ whole :class:`TrackAnalysis` (:func:`analyse_track`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from imfurn.model.segmentation import (
 )
 from imfurn.models import Articulation, Phases
 from imfurn.plugin.primitives import shared_fits
-from imfurn.plugin.registry import KindRegistry, default_registry
+from imfurn.plugin.registry import KindRegistry, default_registry, kind_rng
 from imfurn.plugin.scoring import (
     MIN_HANDLE_SAMPLES,
     KindFit,
@@ -438,7 +438,7 @@ def _fit(reg: KindRegistry, kind: str, track: Track) -> tuple[KindFit | None, st
         kind,
         lambda f: checked_fit(f, track.n, joint_type),
         kind=kind,
-        track=track,
+        track=replace(track, rng=kind_rng(track.rng, kind)),  # each kind draws from its own
     )
 
 

@@ -30,6 +30,11 @@ MIN_COVERAGE = 0.75
 RETREAT_STARTED = 0.01
 #: ... and has ended at the first sample that draws back less than this (m).
 RETREAT_STEP = 0.002
+#: Restrict the handling phase of a teaching track to the stretch between its grasp and release
+#: pauses (:func:`grasp_and_release_pauses`).  Off: the pause detection is not yet reliable
+#: enough (slow openings, the slowing-down before the insertion and after the retreat read as
+#: pauses) — it refuses more negatives but loses real handling phases.
+PAUSE_STRUCTURE = False
 #: Five-sample quadratic smoothing weights (symmetric, so correlation and convolution agree).
 _SAVGOL_5_2 = savgol_coeffs(5, 2)
 #: "Slow": below this fraction of the track's median speed.
@@ -159,15 +164,29 @@ def handle_from_constraint(
             e -= 1
         return s, e
 
+    teaching = returns_to_start(P)
+    found = grasp_and_release_pauses(P, noise) if teaching and PAUSE_STRUCTURE else None
+    window = handling_window(P, noise) if found is not None else None
     pieces: dict[tuple[int, int], float] = {}
     for inliers, q in candidates(P):
         for a, b in _runs(_bridge(inliers, MAX_GAP)):
             for s0, e0 in _monotone_pieces(q, a, b, inliers):
                 s, e = shrink(*trim_release(q, s0, e0, slow))
+                if found is not None:
+                    if not _between_pauses((s, e), found[0][:2], found[1][:2]):
+                        continue
+                    # the retreat after letting go may continue a drawer's line: the handling
+                    # phase ends with the release pause
+                    e = min(e, found[1][2][0][1])
                 if e - s >= 3:
                     travel = abs(float(q[e - 1] - q[s]))
                     pieces[(s, e)] = max(travel, pieces.get((s, e), -1.0))
-    if not returns_to_start(P):
+    if window is not None:
+        # the whole stretch from the grasp pause to the release pause: what a kind must explain
+        # when no kind's consensus over the track found its constraint there (a long straight
+        # approach outweighs a short arc)
+        pieces.setdefault(window, -1.0)
+    if not teaching:
         # a track that does not come back to where it began holds no return phase: it is the
         # handling alone (a motion-capture or tracking record), and a kind must explain most of
         # it — a piece of a longer motion that happens to look constrained is no handling phase
@@ -179,10 +198,83 @@ def handle_from_constraint(
     if not ranked:
         return 0, n
     if plausible is not None:
-        for span in ranked[:max_checks]:
+        checks = ranked[:max_checks]
+        if window is not None and window not in checks:
+            checks.append(window)
+        for span in checks:
             if plausible(*span):
                 return span
+        if window is not None:
+            return window  # the stretch between the pauses fits no kind: say why for each
     return ranked[0]
+
+
+def handling_window(positions: np.ndarray, noise: float) -> tuple[int, int] | None:
+    """``[start, stop)`` from the grasp pause to the release pause of a teaching track, or None
+    when the track shows no such pauses (:func:`grasp_and_release_pauses`): from the last
+    pause of the grasp to the first of the release."""
+    found = grasp_and_release_pauses(positions, noise)
+    if found is None:
+        return None
+    (_, g1, grasp_runs), (r0, _, release_runs) = found
+    start, stop = grasp_runs[-1][0], release_runs[0][1]
+    return (start, stop) if stop - start >= MIN_WINDOW else (found[0][0], found[1][1])
+
+
+def grasp_and_release_pauses(
+    positions: np.ndarray, noise: float
+) -> tuple[tuple[int, int, list[tuple[int, int]]], tuple[int, int, list[tuple[int, int]]]] | None:
+    """The grasp pause and the release pause of a teaching track: ``(start, stop, runs)`` of
+    each, or None.
+
+    A person approaches the furniture, pauses to grasp, opens it, pauses to let go and returns
+    (Fig. 5), so the handling phase lies between the first pause away from the track's ends and
+    the last — never in the approach before or the return after.  The approach slows down in
+    front of the handle before the insertion, and the return starts slowly after the retreat:
+    pauses within :data:`PAUSE_GROUP_GAP` samples and :data:`INSERT_BAND` of the first (last)
+    one belong to the grasp (release).  The two may be one: a lone pause away from the ends
+    holds the handling when it lasts (the hand barely moved holding the handle); a short one
+    gives no window.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    n = len(P)
+    runs = [(a, b) for a, b in _runs(pauses(P, noise)) if a > SETTLE and b < n - SETTLE]
+    if not runs or (len(runs) == 1 and runs[0][1] - runs[0][0] < 2 * MIN_WINDOW):
+        return None
+
+    def near(r0: tuple[int, int], r1: tuple[int, int]) -> bool:
+        gap = r1[0] - r0[1] if r1[0] >= r0[1] else r0[0] - r1[1]
+        d = np.median(P[r0[0] : r0[1]], axis=0) - np.median(P[r1[0] : r1[1]], axis=0)
+        return gap <= PAUSE_GROUP_GAP and float(np.linalg.norm(d)) <= INSERT_BAND[1]
+
+    grasp = [runs[0]]
+    for r in runs[1:]:
+        if not near(grasp[-1], r):
+            break
+        grasp.append(r)
+    release = [runs[-1]]
+    for r in reversed(runs[:-1]):
+        if not near(release[0], r):
+            break
+        release.insert(0, r)
+    return (grasp[0][0], grasp[-1][1], grasp), (release[0][0], release[-1][1], release)
+
+
+#: Fewest samples of a window; a lone pause holds a handling phase from twice this.
+MIN_WINDOW = 4
+#: Pauses this few samples apart (the insertion, the retreat) belong to one grasp or release.
+PAUSE_GROUP_GAP = 6
+
+
+def _between_pauses(span: tuple[int, int], grasp: tuple, release: tuple) -> bool:
+    """Whether ``span`` begins at the grasp pause and ends at the release pause (within
+    :data:`SETTLE` samples: a drawer's line goes on into the insertion and the retreat, which
+    the final fit trims)."""
+    s, e = span
+    return (
+        grasp[0] - SETTLE <= s <= grasp[1] + SETTLE
+        and release[0] - SETTLE <= e <= release[1] + SETTLE
+    )
 
 
 def trim_release(q: np.ndarray, s: int, e: int, slow: np.ndarray) -> tuple[int, int]:

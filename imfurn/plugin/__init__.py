@@ -4,7 +4,8 @@ In: a plugin package's ``imfurn`` entry point.  Out: a :class:`registry.KindRegi
 model, perception, planning and simulation stages ask about a kind — its prior knowledge, its
 fit to a hand track, the board's motion — without ever naming one.
 
-- :mod:`~imfurn.plugin.hookspecs`: the hooks a kind implements, one docstring each;
+- :mod:`~imfurn.plugin.hookspecs`: the hooks a kind implements, one docstring each, and
+  :class:`Kind` / :func:`register_kind`, to declare a kind once as a class;
 - :mod:`~imfurn.plugin.registry`: loading (entry points, pluggy), validation of every answer,
   fault isolation;
 - :mod:`~imfurn.plugin.primitives`: the fits kinds share (horizontal line, vertical hinge);
@@ -14,7 +15,16 @@ fit to a hand track, the board's motion — without ever naming one.
 the installed kinds.)
 """
 
-from imfurn.plugin.hookspecs import hookimpl, hookspec
-from imfurn.plugin.registry import KindRegistry, default_registry, get_plugin_manager
+from imfurn.plugin.hookspecs import Kind, hookimpl, hookspec, register_kind
+from imfurn.plugin.registry import KindRegistry, default_registry, get_plugin_manager, kind_rng
 
-__all__ = ["KindRegistry", "default_registry", "get_plugin_manager", "hookimpl", "hookspec"]
+__all__ = [
+    "Kind",
+    "KindRegistry",
+    "default_registry",
+    "get_plugin_manager",
+    "hookimpl",
+    "hookspec",
+    "kind_rng",
+    "register_kind",
+]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -38,7 +39,9 @@ class PluginStatus:
     version: str = ""
     distribution: str = ""
     kinds: list[str] = field(default_factory=list)
-    status: str = "ok"  # "ok" | "broken" | "disabled" | "faulty" (a hook failed at run time)
+    #: "ok" | "partial" (some of its kinds invalid or taken, skipped; the others loaded) |
+    #: "broken" | "disabled" | "faulty" (a hook failed at run time)
+    status: str = "ok"
     reason: str = ""
 
 
@@ -93,34 +96,63 @@ class KindRegistry:
                 raise PluginError(f"a plugin named {name!r} is already registered")
             return False
         _, why = _guarded(lambda: self.pm.register(plugin, name=name))
+        if why is None:
+            why = self._unknown_hooks(name)
         if why is not None:  # pluggy's validation of hook signatures, or the plugin's attributes
             with contextlib.suppress(Exception):  # pluggy may have kept part of it
                 self.pm.unregister(name=name)
             self._fail(status, f"invalid hooks: {why}")
             return False
         try:
-            infos = self._kinds_of(name)
+            infos, problems = self._kinds_of(name)
         except PluginError as exc:
             self.pm.unregister(name=name)
             self._fail(status, str(exc))
             return False
-        clash = [i.name for i in infos if i.name in self._kinds]
-        if clash:
+        kept = []
+        for info in infos:  # each kind on its own: a clash costs only the clashing kind
+            if info.name in self._kinds:
+                owner = self._owner[info.name]
+                problems.append(f"kind {info.name!r} is already provided by {owner!r}")
+            else:
+                kept.append(info)
+        if problems and not kept:
             self.pm.unregister(name=name)
-            self._fail(
-                status, f"kind {clash[0]!r} is already provided by {self._owner[clash[0]]!r}"
-            )
+            self._fail(status, "; ".join(problems))
             return False
-        for info in infos:
+        for info in kept:
             self._kinds[info.name] = info
             self._owner[info.name] = name
-        status.kinds = [i.name for i in infos]
+        status.kinds = [i.name for i in kept]
         self._status[name] = status
+        if problems:
+            status.status, status.reason = "partial", "; ".join(problems)
+            log.warning("imfurn plugin %r: kinds skipped: %s", name, status.reason)
+            if self.strict:
+                raise PluginError(f"plugin {name!r}: {status.reason}")
         return True
 
-    def _kinds_of(self, name: str) -> list[KindInfo]:
+    def _unknown_hooks(self, name: str) -> str | None:
+        """What pluggy's ``check_pending`` says of plugin ``name`` alone: its hook
+        implementations that match no hookspec (a misspelled ``imfurn_fitt``), or None."""
+        plugin = self.pm.get_plugin(name)
+        unknown = sorted(
+            caller.name
+            for caller in self.pm.get_hookcallers(plugin) or []
+            if not caller.has_spec()
+            and any(i.plugin_name == name and not i.optionalhook for i in caller.get_hookimpls())
+        )
+        if not unknown:
+            return None
+        hooks = ", ".join(repr(u) for u in unknown)
+        return f"unknown hook {hooks}: not a hook of the imfurn hookspecs"
+
+    def _kinds_of(self, name: str) -> tuple[list[KindInfo], list[str]]:
+        """The valid kinds plugin ``name`` declares, and why each invalid one was left out;
+        PluginError when ``imfurn_kinds`` itself failed (then no kind is usable)."""
         impls = [i for i in self.pm.hook.imfurn_kinds.get_hookimpls() if i.plugin_name == name]
         infos: list[KindInfo] = []
+        problems: list[str] = []
         for impl in impls:
             raw, why = _guarded(impl.function)
             if why is not None:
@@ -130,11 +162,14 @@ class KindRegistry:
             for item in raw:
                 info, why = _guarded(_check_kind_info, item)
                 if why is not None:
-                    raise PluginError(f"imfurn_kinds returned an invalid KindInfo: {why}")
-                if info.name in (i.name for i in infos):
-                    raise PluginError(f"imfurn_kinds declared kind {info.name!r} twice")
-                infos.append(info)
-        return infos
+                    label = _declared_name(item)
+                    which = "" if label is None else f" for kind {label!r}"
+                    problems.append(f"imfurn_kinds returned an invalid KindInfo{which}: {why}")
+                elif info.name in (i.name for i in infos):
+                    problems.append(f"imfurn_kinds declared kind {info.name!r} twice")
+                else:
+                    infos.append(info)
+        return infos, problems
 
     def _fail(self, status: PluginStatus, reason: str) -> None:
         status.status, status.reason = "broken", reason
@@ -286,6 +321,12 @@ def _validated(cls: type[Any], value: Any) -> Any:
         raise ValueError(f"{loc}: {err['msg']}") from None
 
 
+def _declared_name(item: Any) -> str | None:
+    """The name an invalid kind description gives itself, if it is a short string."""
+    name = item.get("name") if isinstance(item, dict) else getattr(item, "name", None)
+    return name if isinstance(name, str) and len(name) <= 64 else None
+
+
 def _check_kind_info(item: Any) -> KindInfo:
     info = _validated(KindInfo, item)
     bad = [k for k, v in info.priors.items() if not np.isfinite(v)]
@@ -320,6 +361,27 @@ def _check_articulation(a: Any, kind: str) -> Articulation:
     if not (all(np.all(np.isfinite(v)) for v in vecs) and np.all(np.isfinite(nums))):
         raise ValueError("the articulation holds a NaN or infinite number")
     return art
+
+
+def kind_seed(seed: int | np.random.SeedSequence, kind: str) -> np.random.SeedSequence:
+    """The seed sequence of ``kind`` under ``seed``: spawn key the CRC-32 of the kind's name, so
+    that each kind's draws depend on ``seed`` and its own name only (not on which other kinds
+    are installed, nor on their order)."""
+    key = zlib.crc32(kind.encode("utf-8"))
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key))
+    return np.random.SeedSequence(int(seed), spawn_key=(key,))
+
+
+def kind_rng(parent: int | np.random.Generator, kind: str) -> np.random.Generator:
+    """A fresh random generator of ``kind``'s own: from :func:`kind_seed` of ``parent``, a seed
+    or a generator made from one (its seed sequence; what it has drawn does not matter)."""
+    if isinstance(parent, np.random.Generator):
+        seq = parent.bit_generator.seed_seq
+        if not isinstance(seq, np.random.SeedSequence):
+            raise TypeError("the parent generator has no seed sequence to spawn from")
+        return np.random.default_rng(kind_seed(seq, kind))
+    return np.random.default_rng(kind_seed(parent, kind))
 
 
 def get_plugin_manager(

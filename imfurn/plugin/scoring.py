@@ -28,6 +28,15 @@ MIN_INLIER_FRACTION = 0.6
 MAX_RMS = 0.015
 #: Net progress of q over its path length: a person opening furniture moves one way.
 MIN_PROGRESS = 0.5
+#: Opening moves the hand out of the furniture (a drawer, a door) or along its board (a sliding
+#: door), never into it: a handling phase whose net motion lies within this angle (degrees) of
+#: the approach direction is refused for every kind — it is the approach or the insertion.
+MAX_INTO_ANGLE_DEG = 60.0
+#: ... judged only when the net motion is at least this long (m), and when the approach is
+#: trusted this far (given, or from the hand's orientations; the direction of the insertion is
+#: not yet reliable enough: it refused real door tracks in the benchmark).
+MIN_NET_MOTION = 0.03
+DIRECTION_CONFIDENCE = 0.5
 #: Smallest noise scale (rad) of the hand's turning in the likelihood of its orientations.
 MIN_TURN_SIGMA = np.radians(2.0)
 #: Fraction of orientation samples treated as the hand turning on the handle (slip, re-grip).
@@ -370,6 +379,14 @@ def score_fit(
             reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
         elif prog < MIN_PROGRESS:
             reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
+        elif (
+            track.approach_confidence >= DIRECTION_CONFIDENCE
+            and (into := into_furniture_angle(track.positions, inl, track.approach)) is not None
+        ):
+            reason = (
+                f"the hand moves into the furniture ({into:.0f}° from the approach direction); "
+                "opening moves it out of the furniture or along its board"
+            )
         elif forced and fit.at_bound:
             held = ", ".join(
                 f"radius {fit.radius:.2f} m" if a == "radius" and fit.radius else a
@@ -399,6 +416,35 @@ def score_fit(
     )
     score = float(bic) - 2.0 * fit.log_prior - 2.0 * np.log(prior_weight)
     return ScoredFit(kind, art, score, reason, inl, q)
+
+
+def net_motion(positions: np.ndarray, inliers: np.ndarray) -> np.ndarray:
+    """The hand's net displacement over a handling phase: from the median of its first few
+    inliers to the median of its last few (medians shrug off an outlier)."""
+    P = np.asarray(positions, dtype=np.float64)
+    idx = np.flatnonzero(inliers)
+    if len(idx) < 2:
+        idx = np.arange(len(P))
+    k = max(1, min(3, len(idx) // 5))
+    return np.median(P[idx[-k:]], axis=0) - np.median(P[idx[:k]], axis=0)
+
+
+def into_furniture_angle(
+    positions: np.ndarray, inliers: np.ndarray, approach: np.ndarray | None
+) -> float | None:
+    """The angle (degrees) between the hand's net motion and the approach direction when the
+    hand moves into the furniture (within :data:`MAX_INTO_ANGLE_DEG` of the approach), else
+    None — a kind-agnostic check of the motion's direction, not only of its line."""
+    if approach is None or len(positions) < 2:
+        return None
+    d = net_motion(positions, inliers)
+    length = float(np.linalg.norm(d))
+    if length < MIN_NET_MOTION:
+        return None
+    a = np.asarray(approach, dtype=np.float64)
+    cos = float(d @ a) / (length * max(float(np.linalg.norm(a)), 1e-12))
+    angle = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return angle if angle < MAX_INTO_ANGLE_DEG else None
 
 
 #: Joint coordinates are judged for progress on at most about this many block medians.

@@ -25,7 +25,7 @@ from imfurn.errors import ImfurnError, InputError, OutputError
 from imfurn.geometry import axis_angle_to
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
-__all__ = ["DemoResult", "run_demo", "start_pose", "summary_table"]
+__all__ = ["DemoResult", "demo_seed", "run_demo", "start_pose", "summary_table"]
 
 Progress = Callable[[str], None]
 
@@ -322,6 +322,15 @@ def _href(path: str, out: Path) -> str:
     return _e(quote(Path(os.path.relpath(path, out)).as_posix()))
 
 
+def demo_seed(seed: int, kind: str) -> int:
+    """The seed of ``kind``'s run under the demo's ``seed``: from ``seed`` and the kind's name
+    only (:func:`~imfurn.plugin.registry.kind_seed`), so that installing, removing or choosing
+    other kinds changes nothing of this kind's run."""
+    from imfurn.plugin.registry import kind_seed
+
+    return int(kind_seed(int(seed), kind).generate_state(1)[0])
+
+
 def run_demo(
     kinds: Sequence[str] | None = None,
     *,
@@ -361,10 +370,10 @@ def run_demo(
     say = progress or (lambda _m: None)
     store = ModelStore(out / "models.db")
     results = []
-    for i, kind in enumerate(todo):
+    for kind in todo:
         res = DemoResult(kind=kind)
         try:
-            _KindRun(res, model, seed + 1000 * i, out, say, store).run()
+            _KindRun(res, model, demo_seed(seed, kind), out, say, store).run()
         except ImfurnError as exc:  # reported in the table, at the stage it happened
             res.ok, res.reason = False, str(exc)
         results.append(res)

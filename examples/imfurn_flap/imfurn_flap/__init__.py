@@ -90,8 +90,10 @@ def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulati
         return None
     top = board.variant == "top"
     hinge = np.array([0.0, board.handle[0], (1 if top else -1) * board.height / 2])
-    # bottom hinge: the top edge falls toward the person (rotation about -y); top: lifts (+y)
-    axis = np.array([0.0, 1.0 if top else -1.0, 0.0])
+    # board frame: x out of the board, z up, y = z x x.  A bottom hinge lets the top edge fall
+    # toward the person: +q about +y takes +z toward +x.  A top hinge lifts the lower edge
+    # toward the person: about -y
+    axis = np.array([0.0, -1.0 if top else 1.0, 0.0])
     return Articulation(
         kind=KIND,
         joint_type="revolute",

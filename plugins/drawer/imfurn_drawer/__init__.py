@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn.geometry import prismatic_motion
-from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.plugin.hookspecs import hookimpl
+from imfurn.models import Articulation, BoardGeometry
+from imfurn.plugin import Kind, register_kind
 from imfurn.plugin.primitives import half_normal_log_prior, horizontal_line, square_to_board
 from imfurn.plugin.scoring import KindFit, Track
 
@@ -26,71 +26,57 @@ PRIORS = {
 }
 
 
-@hookimpl
-def imfurn_kinds() -> list[KindInfo]:
-    return [
-        KindInfo(
-            name=KIND,
+@register_kind
+class Drawer(Kind):
+    name = KIND
+    joint_type = "prismatic"
+    description = "a drawer or pull-out: the front board slides perpendicular to itself"
+    examples = ["cabinet drawer", "closet", "pull-out shelf"]
+    motion = "horizontal straight line along the board normal (pull out / push in)"
+    priors = PRIORS
+    prior_weight = 1.0
+
+    def fit(self, track: Track) -> KindFit:
+        fit = horizontal_line(track)
+        travel = float(np.ptp(fit.q))
+        elevation = fit.params["elevation_deg"]
+        angle = fit.params.get("approach_angle_deg")
+        if elevation > PRIORS["max_elevation_deg"]:
+            fit.reason = f"the line rises {elevation:.0f}° from the horizontal; drawers run level"
+        elif travel > PRIORS["max_travel"]:
+            fit.reason = f"it moves {travel:.2f} m; no drawer runs further than 1 m"
+        elif travel < PRIORS["min_travel"]:
+            fit.reason = f"it moves only {travel * 1000:.0f} mm"
+        elif (
+            angle is not None
+            and track.approach_confidence >= 0.5
+            and angle > PRIORS["max_approach_angle_deg"]
+        ):
+            fit.reason = (
+                f"the line is {angle:.0f}° off the approach direction; a drawer moves along it"
+            )
+        if angle is not None:
+            fit.log_prior = half_normal_log_prior(
+                angle, PRIORS["approach_sigma_deg"], track.approach_confidence
+            )
+        return square_to_board(track, fit, across=False, kind_sigma_deg=PRIORS["square_sigma_deg"])
+
+    def board_motion(self, articulation: Articulation, q: float) -> np.ndarray:
+        return prismatic_motion(articulation.axis, q)
+
+    def articulation_for_board(self, board: BoardGeometry) -> Articulation:
+        return Articulation(
+            kind=KIND,
             joint_type="prismatic",
-            description="a drawer or pull-out: the front board slides perpendicular to itself",
-            examples=["cabinet drawer", "closet", "pull-out shelf"],
-            motion="horizontal straight line along the board normal (pull out / push in)",
-            priors=PRIORS,
-            prior_weight=1.0,
+            frame="board",
+            axis=np.array([1.0, 0.0, 0.0]),  # out of the carcass, along the board normal
+            origin=np.array([0.0, board.handle[0], board.handle[1]]),
+            q_range=(0.0, 0.9 * board.depth),
+            rms=0.0,
+            n_samples=0,
+            n_inliers=0,
+            log_likelihood=0.0,
+            n_params=3,
+            bic=0.0,
+            approach=np.array([-1.0, 0.0, 0.0]),
         )
-    ]
-
-
-@hookimpl
-def imfurn_fit(kind: str, track: Track) -> KindFit | None:
-    if kind != KIND:
-        return None
-    fit = horizontal_line(track)
-    travel = float(np.ptp(fit.q))
-    elevation = fit.params["elevation_deg"]
-    angle = fit.params.get("approach_angle_deg")
-    if elevation > PRIORS["max_elevation_deg"]:
-        fit.reason = f"the line rises {elevation:.0f}° from the horizontal; drawers run level"
-    elif travel > PRIORS["max_travel"]:
-        fit.reason = f"it moves {travel:.2f} m; no drawer runs further than 1 m"
-    elif travel < PRIORS["min_travel"]:
-        fit.reason = f"it moves only {travel * 1000:.0f} mm"
-    elif (
-        angle is not None
-        and track.approach_confidence >= 0.5
-        and angle > PRIORS["max_approach_angle_deg"]
-    ):
-        fit.reason = f"the line is {angle:.0f}° off the approach direction; a drawer moves along it"
-    if angle is not None:
-        fit.log_prior = half_normal_log_prior(
-            angle, PRIORS["approach_sigma_deg"], track.approach_confidence
-        )
-    return square_to_board(track, fit, across=False, kind_sigma_deg=PRIORS["square_sigma_deg"])
-
-
-@hookimpl
-def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | None:
-    if articulation.kind != KIND:
-        return None
-    return prismatic_motion(articulation.axis, q)
-
-
-@hookimpl
-def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulation | None:
-    if kind != KIND:
-        return None
-    return Articulation(
-        kind=KIND,
-        joint_type="prismatic",
-        frame="board",
-        axis=np.array([1.0, 0.0, 0.0]),  # out of the carcass, along the board normal
-        origin=np.array([0.0, board.handle[0], board.handle[1]]),
-        q_range=(0.0, 0.9 * board.depth),
-        rms=0.0,
-        n_samples=0,
-        n_inliers=0,
-        log_likelihood=0.0,
-        n_params=3,
-        bic=0.0,
-        approach=np.array([-1.0, 0.0, 0.0]),
-    )

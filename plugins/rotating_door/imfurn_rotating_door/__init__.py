@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn.geometry import revolute_motion
-from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.plugin.hookspecs import hookimpl
+from imfurn.models import Articulation, BoardGeometry
+from imfurn.plugin import Kind, register_kind
 from imfurn.plugin.primitives import uniform_angle_log_prior, vertical_hinge
 from imfurn.plugin.scoring import KindFit, Track
 
@@ -32,96 +32,86 @@ PRIORS = {
 }
 
 
-@hookimpl
-def imfurn_kinds() -> list[KindInfo]:
-    return [
-        KindInfo(
-            name=KIND,
+@register_kind
+class RotatingDoor(Kind):
+    name = KIND
+    joint_type = "revolute"
+    description = "a hinged door: the front board turns about a vertical axis at one edge"
+    examples = ["refrigerator", "cabinet door", "microwave oven"]
+    motion = "circular arc about a fixed vertical axis"
+    priors = PRIORS
+    variants = ["left", "right"]
+    prior_weight = 1.0
+
+    def fit(self, track: Track) -> KindFit:
+        fit = vertical_hinge(
+            track, min_radius=PRIORS["min_radius"], max_radius=PRIORS["max_radius"]
+        )
+        r = float(fit.radius or 0.0)
+        swept = fit.params["swept_deg"]
+        if r <= PRIORS["min_radius"] * 1.001:
+            fit.reason = f"the arc's radius is {r * 100:.0f} cm or less; no door is that narrow"
+        elif swept < PRIORS["min_swept_deg"]:
+            fit.reason = f"it turns only {swept:.1f}°"
+        elif swept > PRIORS["max_swept_deg"]:
+            fit.reason = f"it turns {swept:.0f}°; a door stops before 200°"
+        off_plane = abs(fit.params.get("hinge_approach_deg", 90.0) - 90.0)
+        if (
+            fit.reason is None
+            and track.approach is not None
+            and track.approach_confidence >= 0.5
+            and off_plane > PRIORS["max_hinge_off_plane_deg"]
+        ):
+            fit.reason = (
+                f"the hinge would stand {off_plane:.0f}° out of the board's plane (in front of or "
+                "behind the grasp); a door's hinge is at the board's edge"
+            )
+        z = np.log(max(r, 1e-6) / PRIORS["typical_radius"]) / PRIORS["radius_sigma_log"]
+        # the chord of a swing may point anywhere relative to the approach, but the hinge stands
+        # at the board's edge: seen from the grasp, near the board's plane (off it by the handle's
+        # standoff and the approach's error); further off, ever less likely
+        confidence = track.approach_confidence if track.approach is not None else 0.0
+        beyond = (
+            max(0.0, off_plane - PRIORS["hinge_plane_free_deg"]) / PRIORS["hinge_plane_sigma_deg"]
+        )
+        fit.log_prior = (
+            -0.5 * z * z
+            + uniform_angle_log_prior(confidence)
+            - 0.5 * beyond**2 * min(confidence, 1.0)
+        )
+        if swept < PRIORS["typical_min_swept_deg"]:
+            # a person teaching a door opens it wide; a barely curved swing is more likely a slide
+            z = (PRIORS["typical_min_swept_deg"] - swept) / PRIORS["swept_sigma_deg"]
+            fit.log_prior -= 0.5 * z * z
+        if r >= PRIORS["max_radius"] * 0.999:
+            # the refinement hit the widest door: the motion is straighter than any door's swing
+            fit.log_prior += PRIORS["straight_log_prior"]
+        return fit
+
+    def board_motion(self, articulation: Articulation, q: float) -> np.ndarray:
+        return revolute_motion(articulation.axis, articulation.origin, q)
+
+    def articulation_for_board(self, board: BoardGeometry) -> Articulation:
+        # hinge on the board's left (-y) or right (+y) edge as seen facing it, at the outer face
+        side = 1.0 if board.variant == "right" else -1.0
+        hinge = np.array([0.0, side * board.width / 2, board.handle[1]])
+        # opening swings the free edge out (+x): about +z for a right hinge, -z for a left one
+        axis = np.array([0.0, 0.0, side])
+        radius = abs(hinge[1] - board.handle[0])
+        return Articulation(
+            kind=KIND,
             joint_type="revolute",
-            description="a hinged door: the front board turns about a vertical axis at one edge",
-            examples=["refrigerator", "cabinet door", "microwave oven"],
-            motion="circular arc about a fixed vertical axis",
-            priors=PRIORS,
-            variants=["left", "right"],
-            prior_weight=1.0,
+            frame="board",
+            axis=axis,
+            origin=hinge,
+            radius=radius,
+            q_range=(0.0, np.radians(110.0)),
+            rms=0.0,
+            n_samples=0,
+            n_inliers=0,
+            log_likelihood=0.0,
+            n_params=4,
+            bic=0.0,
+            approach=np.array([-1.0, 0.0, 0.0]),
+            params={"hinge_side": board.variant if board.variant in ("left", "right") else "left"},
         )
-    ]
-
-
-@hookimpl
-def imfurn_fit(kind: str, track: Track) -> KindFit | None:
-    if kind != KIND:
-        return None
-    fit = vertical_hinge(track, min_radius=PRIORS["min_radius"], max_radius=PRIORS["max_radius"])
-    r = float(fit.radius or 0.0)
-    swept = fit.params["swept_deg"]
-    if r <= PRIORS["min_radius"] * 1.001:
-        fit.reason = f"the arc's radius is {r * 100:.0f} cm or less; no door is that narrow"
-    elif swept < PRIORS["min_swept_deg"]:
-        fit.reason = f"it turns only {swept:.1f}°"
-    elif swept > PRIORS["max_swept_deg"]:
-        fit.reason = f"it turns {swept:.0f}°; a door stops before 200°"
-    off_plane = abs(fit.params.get("hinge_approach_deg", 90.0) - 90.0)
-    if (
-        fit.reason is None
-        and track.approach is not None
-        and track.approach_confidence >= 0.5
-        and off_plane > PRIORS["max_hinge_off_plane_deg"]
-    ):
-        fit.reason = (
-            f"the hinge would stand {off_plane:.0f}° out of the board's plane (in front of or "
-            "behind the grasp); a door's hinge is at the board's edge"
-        )
-    z = np.log(max(r, 1e-6) / PRIORS["typical_radius"]) / PRIORS["radius_sigma_log"]
-    # the chord of a swing may point anywhere relative to the approach, but the hinge stands
-    # at the board's edge: seen from the grasp, near the board's plane (off it by the handle's
-    # standoff and the approach's error); further off, ever less likely
-    confidence = track.approach_confidence if track.approach is not None else 0.0
-    beyond = max(0.0, off_plane - PRIORS["hinge_plane_free_deg"]) / PRIORS["hinge_plane_sigma_deg"]
-    fit.log_prior = (
-        -0.5 * z * z + uniform_angle_log_prior(confidence) - 0.5 * beyond**2 * min(confidence, 1.0)
-    )
-    if swept < PRIORS["typical_min_swept_deg"]:
-        # a person teaching a door opens it wide; a barely curved swing is more likely a slide
-        z = (PRIORS["typical_min_swept_deg"] - swept) / PRIORS["swept_sigma_deg"]
-        fit.log_prior -= 0.5 * z * z
-    if r >= PRIORS["max_radius"] * 0.999:
-        # the refinement hit the widest door: the motion is straighter than any door's swing
-        fit.log_prior += PRIORS["straight_log_prior"]
-    return fit
-
-
-@hookimpl
-def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | None:
-    if articulation.kind != KIND:
-        return None
-    return revolute_motion(articulation.axis, articulation.origin, q)
-
-
-@hookimpl
-def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulation | None:
-    if kind != KIND:
-        return None
-    # hinge on the board's left (-y) or right (+y) edge as seen facing it, at the outer face
-    side = 1.0 if board.variant == "right" else -1.0
-    hinge = np.array([0.0, side * board.width / 2, board.handle[1]])
-    # opening swings the free edge out (+x): about +z for a right hinge, -z for a left one
-    axis = np.array([0.0, 0.0, side])
-    radius = abs(hinge[1] - board.handle[0])
-    return Articulation(
-        kind=KIND,
-        joint_type="revolute",
-        frame="board",
-        axis=axis,
-        origin=hinge,
-        radius=radius,
-        q_range=(0.0, np.radians(110.0)),
-        rms=0.0,
-        n_samples=0,
-        n_inliers=0,
-        log_likelihood=0.0,
-        n_params=4,
-        bic=0.0,
-        approach=np.array([-1.0, 0.0, 0.0]),
-        params={"hinge_side": board.variant if board.variant in ("left", "right") else "left"},
-    )

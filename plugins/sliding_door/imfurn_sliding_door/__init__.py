@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn.geometry import prismatic_motion
-from imfurn.models import Articulation, BoardGeometry, KindInfo
-from imfurn.plugin.hookspecs import hookimpl
+from imfurn.models import Articulation, BoardGeometry
+from imfurn.plugin import Kind, register_kind
 from imfurn.plugin.primitives import half_normal_log_prior, horizontal_line, square_to_board
 from imfurn.plugin.scoring import KindFit, Track
 
@@ -26,78 +26,65 @@ PRIORS = {
 }
 
 
-@hookimpl
-def imfurn_kinds() -> list[KindInfo]:
-    return [
-        KindInfo(
-            name=KIND,
+@register_kind
+class SlidingDoor(Kind):
+    name = KIND
+    joint_type = "prismatic"
+    description = "a sliding door: the front board slides sideways in its own plane"
+    examples = ["cupboard", "wardrobe", "sliding cabinet"]
+    motion = "horizontal straight line parallel to the board (left / right)"
+    priors = PRIORS
+    variants = ["left", "right"]
+    prior_weight = 0.5
+
+    def fit(self, track: Track) -> KindFit:
+        fit = horizontal_line(track)
+        travel = float(np.ptp(fit.q))
+        elevation = fit.params["elevation_deg"]
+        angle = fit.params.get("approach_angle_deg")
+        cross = None if angle is None else 90.0 - angle
+        if elevation > PRIORS["max_elevation_deg"]:
+            fit.reason = (
+                f"the line rises {elevation:.0f}° from the horizontal; sliding doors run level"
+            )
+        elif travel > PRIORS["max_travel"]:
+            fit.reason = f"it moves {travel:.2f} m; no sliding door runs further than 2 m"
+        elif travel < PRIORS["min_travel"]:
+            fit.reason = f"it moves only {travel * 1000:.0f} mm"
+        elif (
+            cross is not None
+            and track.approach_confidence >= 0.5
+            and cross > PRIORS["max_cross_angle_deg"]
+        ):
+            fit.reason = (
+                f"the line is {angle:.0f}° from the approach direction; "
+                "a sliding door moves across it"
+            )
+        if cross is not None:
+            fit.log_prior = half_normal_log_prior(
+                cross, PRIORS["approach_sigma_deg"], track.approach_confidence
+            )
+        return square_to_board(track, fit, across=True, kind_sigma_deg=PRIORS["square_sigma_deg"])
+
+    def board_motion(self, articulation: Articulation, q: float) -> np.ndarray:
+        return prismatic_motion(articulation.axis, q)
+
+    def articulation_for_board(self, board: BoardGeometry) -> Articulation:
+        # variant "left": the board slides to the left as seen facing it (-y), "right": +y
+        sign = 1.0 if board.variant == "right" else -1.0
+        return Articulation(
+            kind=KIND,
             joint_type="prismatic",
-            description="a sliding door: the front board slides sideways in its own plane",
-            examples=["cupboard", "wardrobe", "sliding cabinet"],
-            motion="horizontal straight line parallel to the board (left / right)",
-            priors=PRIORS,
-            variants=["left", "right"],
-            prior_weight=0.5,
+            frame="board",
+            axis=np.array([0.0, sign, 0.0]),
+            origin=np.array([0.0, board.handle[0], board.handle[1]]),
+            q_range=(0.0, 0.9 * board.width),
+            rms=0.0,
+            n_samples=0,
+            n_inliers=0,
+            log_likelihood=0.0,
+            n_params=3,
+            bic=0.0,
+            approach=np.array([-1.0, 0.0, 0.0]),
+            params={"direction": board.variant},
         )
-    ]
-
-
-@hookimpl
-def imfurn_fit(kind: str, track: Track) -> KindFit | None:
-    if kind != KIND:
-        return None
-    fit = horizontal_line(track)
-    travel = float(np.ptp(fit.q))
-    elevation = fit.params["elevation_deg"]
-    angle = fit.params.get("approach_angle_deg")
-    cross = None if angle is None else 90.0 - angle
-    if elevation > PRIORS["max_elevation_deg"]:
-        fit.reason = f"the line rises {elevation:.0f}° from the horizontal; sliding doors run level"
-    elif travel > PRIORS["max_travel"]:
-        fit.reason = f"it moves {travel:.2f} m; no sliding door runs further than 2 m"
-    elif travel < PRIORS["min_travel"]:
-        fit.reason = f"it moves only {travel * 1000:.0f} mm"
-    elif (
-        cross is not None
-        and track.approach_confidence >= 0.5
-        and cross > PRIORS["max_cross_angle_deg"]
-    ):
-        fit.reason = (
-            f"the line is {angle:.0f}° from the approach direction; a sliding door moves across it"
-        )
-    if cross is not None:
-        fit.log_prior = half_normal_log_prior(
-            cross, PRIORS["approach_sigma_deg"], track.approach_confidence
-        )
-    return square_to_board(track, fit, across=True, kind_sigma_deg=PRIORS["square_sigma_deg"])
-
-
-@hookimpl
-def imfurn_board_motion(articulation: Articulation, q: float) -> np.ndarray | None:
-    if articulation.kind != KIND:
-        return None
-    return prismatic_motion(articulation.axis, q)
-
-
-@hookimpl
-def imfurn_articulation_for_board(kind: str, board: BoardGeometry) -> Articulation | None:
-    if kind != KIND:
-        return None
-    # variant "left": the board slides to the left as seen facing it (-y), "right": +y
-    sign = 1.0 if board.variant == "right" else -1.0
-    return Articulation(
-        kind=KIND,
-        joint_type="prismatic",
-        frame="board",
-        axis=np.array([0.0, sign, 0.0]),
-        origin=np.array([0.0, board.handle[0], board.handle[1]]),
-        q_range=(0.0, 0.9 * board.width),
-        rms=0.0,
-        n_samples=0,
-        n_inliers=0,
-        log_likelihood=0.0,
-        n_params=3,
-        bic=0.0,
-        approach=np.array([-1.0, 0.0, 0.0]),
-        params={"direction": board.variant},
-    )
