@@ -287,11 +287,19 @@ def fit_line(
     its height the inliers' mean height; the consensus step only considers lines within
     ``max_elevation_deg`` of the horizontal (the refinement would tilt a steeper one off its
     inliers).
+
+    Points that all coincide (within 1 nm) define no direction: the answer is then degenerate
+    but valid -- the line through that point with an arbitrary unit direction (horizontal with
+    ``up``), every point an inlier at distance 0.  Raises ValueError for no points.
     """
     P = np.asarray(points, dtype=np.float64)
     n = len(P)
+    if n == 0:
+        raise ValueError("fit_line needs at least one point")
     rng = _rng(seed)
-    if n > 2:
+    if n > 2 and float(np.ptp(P, axis=0).max()) <= 1e-9:
+        inl = np.ones(n, dtype=bool)  # all points coincide: no hypothesis to score
+    elif n > 2:
         k = min(iterations, n * (n - 1) // 2)
         idx = np.concatenate([_pairs(n, k // 2, rng), _ordered_tuples(n, k - k // 2, rng, m=2)])
         a, b = P[idx[:, 0]], P[idx[:, 1]]

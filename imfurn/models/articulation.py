@@ -34,6 +34,15 @@ class KindInfo(_Model):
 
     ``priors`` are the numbers the plugin uses to reject implausible fits (for example
     ``max_travel`` in metres); they are reported by ``imfurn plugins`` and in docs.
+
+    What moves, so that the core never guesses it from the motion or the variant names:
+    ``moves`` (``"slides_out"`` along the board's normal, ``"slides_across"`` in its plane,
+    ``"swings"`` about a hinge of any direction), ``pulls_out_cavity`` (a drawer box comes out
+    with the board: the planner adds its walls as obstacles, the simulator builds one) and, for
+    simulation, ``handle`` (``"vertical_bar"``, ``"horizontal_bar"``, ``"knob"``) placed by
+    ``handle_place`` (``"free_edge"`` or ``"centred"``).  Left unset, they are filled in from
+    ``joint_type`` and ``variants`` as before they existed (see each field); after validation
+    they are always set.
     """
 
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
@@ -49,6 +58,79 @@ class KindInfo(_Model):
     prior_weight: float = Field(
         1.0, gt=0, description="relative prior probability of the kind; breaks exact ties"
     )
+    moves: Literal["slides_out", "slides_across", "swings"] | None = Field(
+        None,
+        description=(
+            "how the front board moves: 'slides_out' along its own normal (a drawer), "
+            "'slides_across' in its own plane (a sliding door) or 'swings' about a hinge (any "
+            "direction: a door, a flap); unset: 'swings' for a revolute kind, for a prismatic "
+            "one 'slides_out' when its only variant is 'default', else 'slides_across'"
+        ),
+    )
+    pulls_out_cavity: bool | None = Field(
+        None,
+        description=(
+            "whether the board pulls a cavity (a drawer box: side walls and floor) out of the "
+            "carcass with it; unset: true exactly when the board slides out"
+        ),
+    )
+    handle: Literal["vertical_bar", "horizontal_bar", "knob"] | None = Field(
+        None,
+        description=(
+            "the handle the simulator puts on the board (a bar may be swapped for a knob at "
+            "the same place); unset: 'horizontal_bar' for a board that slides out, else "
+            "'vertical_bar'"
+        ),
+    )
+    handle_place: Literal["free_edge", "centred"] | None = Field(
+        None,
+        description=(
+            "where the simulator puts the handle: 'centred' across the board, or 'free_edge', "
+            "near the edge that moves the most (a swinging board: the edge away from the "
+            "hinge; a sliding one: its trailing edge); unset: 'centred' for a board that "
+            "slides out, else 'free_edge'"
+        ),
+    )
+
+    @model_validator(mode="after")
+    def _declared_motion(self) -> KindInfo:
+        """Fill the motion fields a plugin left unset (the behaviour before they existed)."""
+        moves = self.moves
+        if moves is None:
+            if self.joint_type == "revolute":
+                moves = "swings"
+            elif list(self.variants) == ["default"]:
+                moves = "slides_out"
+            else:
+                moves = "slides_across"
+        title = type(self).__name__
+        if (moves == "swings") != (self.joint_type == "revolute"):
+            raise _error(
+                title,
+                ("moves",),
+                f"a {self.joint_type} kind cannot declare moves={moves!r} "
+                "('swings' is revolute, 'slides_out' / 'slides_across' prismatic)",
+                moves,
+            )
+        out = moves == "slides_out"
+        cavity = out if self.pulls_out_cavity is None else self.pulls_out_cavity
+        if cavity and not out:
+            raise _error(
+                title,
+                ("pulls_out_cavity",),
+                "only a board that slides out along its normal pulls a cavity out with it",
+                cavity,
+            )
+        handle = self.handle or ("horizontal_bar" if out else "vertical_bar")
+        place = self.handle_place or ("centred" if out else "free_edge")
+        for f, v in (
+            ("moves", moves),
+            ("pulls_out_cavity", cavity),
+            ("handle", handle),
+            ("handle_place", place),
+        ):
+            object.__setattr__(self, f, v)
+        return self
 
 
 class BoardGeometry(_Model):
@@ -75,10 +157,13 @@ class Articulation(_Model):
     """A kind's primitive fitted to the handling phase, in the frame named by ``frame``.
 
     * prismatic: the board moves by ``q * axis``; ``origin`` is the grasp point at ``q = 0``
-      (the closed state); ``q`` in metres, positive opening.
-    * revolute: the board turns by ``q`` about ``axis`` through ``origin`` (a point on the hinge
-      at the grasp's height); ``radius`` is the grasp's distance from the hinge; ``q`` in radians,
-      positive opening.
+      (the closed state); ``q`` in metres, positive opening (``axis`` points the way it opens).
+    * revolute: the board turns by ``q`` about ``axis`` through ``origin``; ``q`` in radians,
+      positive opening: by the right-hand rule about ``axis`` the board turns outward.
+      ``origin`` is a point on the hinge axis, the foot of the perpendicular from the grasp
+      (for a vertical hinge: on the hinge at the grasp's height; for a horizontal one: on the
+      hinge level with the grasp across the board); ``radius`` is the grasp's distance from the
+      hinge axis.
 
     ``q_range`` is the taught range of the joint coordinate.  Fit statistics: ``rms`` (m) over
     inliers, ``n_inliers`` of ``n_samples``, ``log_likelihood`` of all samples under the

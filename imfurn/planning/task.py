@@ -47,17 +47,27 @@ class TaskGeometry:
 
     def __post_init__(self) -> None:
         self.registry.owner(self.model.kind)  # UnknownKind when no plugin provides it
+        info = self.registry.kinds()[self.model.kind]
+        #: the kind declares that its board pulls a cavity (a drawer box) out of the carcass
+        self.pulls_out_cavity = bool(info.pulls_out_cavity)
         self.corners_f, self.board_assumed = self.board_corners(self.model)
         self._D: dict[float, FloatArray] = {}
+
+    def _pulled_out(self, D: Pose) -> bool:
+        """Whether the board at ``D`` (furniture frame) has pulled its cavity out of the
+        carcass: the kind declares one (``KindInfo.pulls_out_cavity``) and the board is out."""
+        return self.pulls_out_cavity and float(D[0, 3]) > 1e-3
 
     @staticmethod
     def board_corners(model: IMModel) -> tuple[FloatArray, bool]:
         """Board corners ``(4, 3)`` in the furniture frame and whether they were assumed.
 
         Without a perceived board (``model.board.corners`` is None) the board is assumed:
-        height 0.4 m centred on the grasp, its face 3 cm behind the grasp; width
-        ``radius + 0.05`` from the hinge past the grasp (revolute) or 0.5 m centred on the
-        grasp (prismatic).
+        height 0.4 m centred on the grasp, its face 3 cm behind the grasp, width 0.5 m centred on
+        the grasp; for a revolute articulation the board reaches from the hinge (the
+        articulation's axis through ``origin``) ``radius + 0.05`` past the grasp instead: across
+        (a vertical hinge, whose board keeps the 0.4 m height) or up / down (a horizontal hinge,
+        whose board keeps the 0.5 m width).
         """
         if model.board.corners is not None:
             try:
@@ -79,15 +89,20 @@ class TaskGeometry:
             return C, False
         art = model.articulation
         x, h2 = -0.03, 0.2
+        left, right, top, bottom = -0.25, 0.25, h2, -h2
         if art.joint_type == "revolute" and art.radius is not None:
             o = np.asarray(art.origin, dtype=np.float64)
-            u = -o[:2] / max(float(np.linalg.norm(o[:2])), 1e-9)  # hinge -> grasp (y-ish)
-            ya = float(o[1])
-            yb = ya + u[1] * (art.radius + 0.05)
-            left, right = min(ya, yb), max(ya, yb)
-        else:
-            left, right = -0.25, 0.25
-        C = np.array([[x, left, h2], [x, right, h2], [x, right, -h2], [x, left, -h2]])
+            a = np.asarray(art.axis, dtype=np.float64)
+            if abs(float(a[2])) >= math.sqrt(0.5):  # a vertical hinge, beside the grasp
+                u = -o[:2] / max(float(np.linalg.norm(o[:2])), 1e-9)  # hinge -> grasp (y-ish)
+                ya = float(o[1])
+                yb = ya + u[1] * (art.radius + 0.05)
+                left, right = min(ya, yb), max(ya, yb)
+            else:  # a horizontal hinge, above or below the grasp
+                za = float(o[2])
+                zb = za + (1.0 if za <= 0.0 else -1.0) * (art.radius + 0.05)
+                top, bottom = max(za, zb), min(za, zb)
+        C = np.array([[x, left, top], [x, right, top], [x, right, bottom], [x, left, bottom]])
         return C, True
 
     # -- motion --------------------------------------------------------------------------------
@@ -110,9 +125,9 @@ class TaskGeometry:
         """Footprints ``(N, 4, 2)`` of the board (world xy) at the given openings: the top
         edge of the outer face and its copy ``thickness`` behind it.
 
-        A board that moves out along its own normal without turning (a drawer front) pulls
-        the furniture's interior with it: its footprint then reaches back to the closed
-        board's face, so the pulled-out body is an obstacle too.
+        A board whose kind declares that it pulls a cavity out (``KindInfo.pulls_out_cavity``,
+        a drawer front) pulls the furniture's interior with it: once out, its footprint reaches
+        back to the closed board's face, so the pulled-out body is an obstacle too.
         """
         out = np.empty((len(openings), 4, 2))
         a0, b0 = self.corners_f[0], self.corners_f[1]
@@ -127,7 +142,7 @@ class TaskGeometry:
             b = R_wb @ b0 + t_wb
             n = T_world_board[:2, 0] / max(float(np.linalg.norm(T_world_board[:2, 0])), 1e-12)
             t = self.thickness * n
-            if _pulled_out(D):
+            if self._pulled_out(D):
                 out[i] = [a[:2], b[:2], b00 - t, a00 - t]
             else:
                 out[i] = [a[:2], b[:2], b[:2] - t, a[:2] - t]
@@ -144,12 +159,12 @@ class TaskGeometry:
 
     def known_boxes(self, s: float, frame: float = 0.08, gap: float = 0.01) -> list[Box]:
         """What the model knows of the furniture, as boxes (world) with the board at opening
-        ``s``: the board (``thickness`` behind its outer face); for a board pulled out along
-        its own normal (a drawer) the body it pulled out of the carcass, from the closed
-        face to the board: its side walls and floor (2 cm thick, inside the board's outline;
-        the interior is where the object goes); and the carcass's front round the closed
-        board's outline (a band ``frame`` wide beyond a ``gap``, 2 cm deep behind the
-        board's thickness)."""
+        ``s``: the board (``thickness`` behind its outer face); for a kind that declares a
+        cavity (``KindInfo.pulls_out_cavity``, a drawer) the body it pulled out of the carcass,
+        from the closed face to the board: its side walls and floor (2 cm thick, inside the
+        board's outline; the interior is where the object goes); and the carcass's front
+        round the closed board's outline (a band ``frame`` wide beyond a ``gap``, 2 cm deep
+        behind the board's thickness)."""
         C = self.corners_f
         u, v = C[1] - C[0], C[3] - C[0]
         w, h = float(np.linalg.norm(u)), float(np.linalg.norm(v))
@@ -171,7 +186,7 @@ class TaskGeometry:
 
         out = [box("board", T_wf @ D, c - 0.5 * t * ex, (0.5 * t, 0.5 * w, 0.5 * h))]
         d = D[:3, 3]
-        if _pulled_out(D):
+        if self._pulled_out(D):
             depth = float(d[0]) - t
             if depth > 0:
                 mid = c + 0.5 * depth * ex
@@ -228,17 +243,16 @@ class TaskGeometry:
         """Place points inside the opening and hand poses ``T_world_hand`` to put an object
         there (world), best first; empty when the opening leaves no room.
 
-        The board's motion decides, without naming a kind: a board that slid out along its
-        own normal (a drawer, :meth:`_drawer_places`) or any other (doors,
-        :meth:`_door_places`).
+        The kind's declaration decides, without naming a kind: a board that pulls its cavity
+        out (``KindInfo.pulls_out_cavity``, a drawer, :meth:`_drawer_places`) once it is out by
+        more than 8 cm, or any other (doors, :meth:`_door_places`).
         """
         C = self.corners_f
         c = C.mean(axis=0)
         D = self.D(s_end)
         R, t = D[:3, :3], D[:3, 3]
         delta = (R @ c + t) - c
-        angle = float(np.linalg.norm(pin.log3(R)))
-        if angle < math.radians(10) and delta[0] > 0.7 * np.linalg.norm(delta) and delta[0] > 0.08:
+        if self.pulls_out_cavity and delta[0] > 0.08:
             return self._drawer_places(float(delta[0]))
         return self._door_places(D, depth)
 
@@ -320,12 +334,3 @@ class TaskGeometry:
         T_furniture_hand[:3, 3] = p_f
         T_world_hand = T_world_furniture @ T_furniture_hand
         return T_world_hand[:3, 3].copy(), T_world_hand
-
-
-def _pulled_out(D: Pose) -> bool:
-    """Whether the board displacement ``D`` (furniture frame) moves the board out along its own
-    normal without turning (a drawer front): it pulls the furniture's interior with it."""
-    d = D[:3, 3]
-    return bool(
-        abs(D[0, 1]) < 1e-6 and abs(D[1, 0]) < 1e-6 and d[0] > 1e-3 and abs(d[1]) < 0.2 * d[0]
-    )

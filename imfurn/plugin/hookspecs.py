@@ -43,6 +43,31 @@ def imfurn_kinds() -> list[KindInfo]:
     ``priors`` the plugin uses to reject implausible fits (e.g. ``max_travel``).  Called once when
     the plugin is loaded; a plugin whose kinds are invalid or clash with an already loaded kind is
     reported and skipped.
+
+    What moves, so that the core never guesses it (each optional; unset, it is filled in from
+    ``joint_type`` and ``variants`` as before these fields existed):
+
+    * ``moves``: ``"slides_out"`` (the board slides along its own normal), ``"slides_across"``
+      (in its own plane) or ``"swings"`` (about a hinge of any direction); must agree with
+      ``joint_type``.  Unset: ``"swings"`` for a revolute kind, for a prismatic one
+      ``"slides_out"`` if its only variant is ``"default"``, else ``"slides_across"``.
+    * ``pulls_out_cavity``: the board pulls a cavity (a drawer box) out of the carcass; the
+      planner then adds its walls and floor as obstacles and places objects into it, the
+      simulator builds one.  Only a board that slides out can; unset: exactly when it does.
+    * ``handle``: ``"vertical_bar"``, ``"horizontal_bar"`` or ``"knob"``, the handle of
+      simulated furniture (a bar may become a knob in the same place); unset: a horizontal bar
+      on a board that slides out, else a vertical one.
+    * ``handle_place``: ``"centred"`` across the board or ``"free_edge"``, near the edge that
+      moves the most (away from the hinge; the trailing edge of a slide), found from
+      :func:`imfurn_articulation_for_board`; unset: centred on a board that slides out, else
+      near the free edge.
+
+    Sign convention of the articulation (:class:`~imfurn.models.Articulation`): positive ``q``
+    opens.  A prismatic ``axis`` points the way the board opens; ``origin`` is the grasp point
+    when closed.  A revolute board turns by ``q`` about ``axis`` by the right-hand rule, and the
+    turn swings it outward; ``origin`` is a point on the hinge axis, the foot of the
+    perpendicular from the grasp (for a vertical hinge: at the grasp's height), ``radius`` the
+    grasp's distance from the axis.
     """
 
 
@@ -116,7 +141,8 @@ class Kind:
 
     Set the :class:`~imfurn.models.KindInfo` fields as class attributes (``name``,
     ``joint_type``, ``description``, ``examples``, ``motion``, ``priors``, ``variants``,
-    ``prior_weight``; the core validates them when the plugin loads) or override :meth:`info`,
+    ``prior_weight``, ``moves``, ``pulls_out_cavity``, ``handle``, ``handle_place``; the core
+    validates them when the plugin loads) or override :meth:`info`,
     and implement :meth:`fit`, :meth:`board_motion` and :meth:`articulation_for_board`.  The
     module's hooks then send each call for ``name`` to the instance: no ``if kind != KIND:
     return None`` guard to write.

@@ -144,7 +144,8 @@ def random_scene(
     the carcass around the board, its back against a wall; one obstacle near the furniture
     (a side wall 0.9-1.5 m beside the carcass or a box 1.2-1.8 m in front of it, off to a
     side); the taught opening 60-100 % of the mechanism's range for prismatic kinds and 90-110
-    degrees for revolute ones; the robot 1.3-2.5 m in front, anywhere it fits, facing anywhere.
+    degrees for revolute ones (80-100 % of the range of one that stops short of 90 degrees);
+    the robot 1.3-2.5 m in front, anywhere it fits, facing anywhere.
     """
     from imfurn.sim.synthetic import random_board
 
@@ -184,17 +185,21 @@ def _random_spec(
 ) -> tuple[FurnitureSpec, float]:
     """The furniture round a random board (handle at a height in ``handle_heights``, a carcass
     frame, a random pose in the world) and the taught opening."""
-    joint_type = reg.kinds()[kind].joint_type
+    info = reg.kinds()[kind]
+    joint_type = info.joint_type
     q_max = float(reg.articulation_for_board(kind, board).q_range[1])
     thick = 0.02
     h2 = board.height / 2
     zc = max(float(rng.uniform(*handle_heights)) - board.handle[1], h2 + 0.08)
     frame = float(rng.uniform(0.03, 0.08))
-    sliding = joint_type == "prismatic" and board.variant != "default"
-    moving_body = "drawer_box" if (joint_type == "prismatic" and not sliding) else "board"
+    sliding = info.moves == "slides_across"
+    moving_body = "drawer_box" if info.pulls_out_cavity else "board"
     top = zc + h2 + frame + float(rng.uniform(0.0, 0.25))
     if joint_type == "revolute":
-        q_taught = math.radians(float(rng.uniform(90.0, min(110.0, math.degrees(q_max)))))
+        # 90-110 degrees; a mechanism that stops short of 90 degrees: 80-100 % of its range
+        hi = min(110.0, math.degrees(q_max))
+        lo = 90.0 if hi >= 90.0 else 0.8 * hi
+        q_taught = math.radians(float(rng.uniform(lo, hi)))
     else:
         q_taught = q_max * float(rng.uniform(0.6, 1.0))
     yaw = float(rng.uniform(-math.pi, math.pi))
@@ -209,8 +214,8 @@ def _random_spec(
         carcass_width=board.width + 2 * frame,
         carcass_height=top,
         carcass_depth=board.depth + 0.06,
-        handle_type="bar",
-        handle_orientation="horizontal" if moving_body == "drawer_box" else "vertical",
+        handle_type="knob" if info.handle == "knob" else "bar",
+        handle_orientation="horizontal" if info.handle == "horizontal_bar" else "vertical",
         handle_position=(
             float(np.clip(board.handle[0], -board.width / 2 + 0.03, board.width / 2 - 0.03)),
             float(np.clip(board.handle[1], -h2 + 0.07, h2 - 0.07)),

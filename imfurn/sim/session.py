@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from imfurn._types import FloatArray, Pose
+from imfurn._types import Pose
 from imfurn.errors import InputError
 from imfurn.geometry import transform_points
 from imfurn.io.session import TeachSession, robot_reference
@@ -90,18 +90,6 @@ class SimTruth:
 # --------------------------------------------------------------------------------------------
 
 
-def _motion_class(registry: KindRegistry, art: Articulation) -> tuple[bool, np.ndarray, bool]:
-    """(rotates, unit translation direction of the board centre, pulls out along x)."""
-    q = 0.25 * float(art.q_range[1]) if art.q_range[1] > 0 else 0.1
-    D = registry.board_motion(art, q)
-    cos = np.clip((np.trace(D[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-    rotates = math.acos(cos) > 1e-3
-    t = D[:3, 3]
-    n = float(np.linalg.norm(t))
-    d = t / n if n > 1e-9 else np.zeros(3)
-    return rotates, d, (not rotates and abs(d[0]) > 0.9 and d[0] > 0)
-
-
 def _wood(rng: np.random.Generator) -> tuple[int, int, int]:
     """A random BGR wood or paint colour."""
     if rng.random() < 0.7:  # wood: brown-orange in BGR
@@ -133,16 +121,19 @@ class _Front:
     length: float
 
 
-def _draw_front(rng: np.random.Generator, pulls_out: bool) -> _Front:
-    """A drawer-like front (wide, low, a drawer box behind) or a door-like one moving alone."""
-    if pulls_out:
+def _draw_front(rng: np.random.Generator, info: KindInfo) -> _Front:
+    """A drawer-like front (wide, low, a drawer box behind: ``info.pulls_out_cavity``) or a
+    door-like one moving alone, with the handle the kind declares (``info.handle``; a bar is
+    a knob on some fronts)."""
+    if info.pulls_out_cavity:
         w, h = rng.uniform(0.35, 0.65), rng.uniform(0.14, 0.30)
         handle_type = "bar" if rng.random() < 0.8 else "knob"
-        orient = "horizontal"
     else:
         w, h = rng.uniform(0.35, 0.6), rng.uniform(0.4, 0.75)
         handle_type = "bar" if rng.random() < 0.7 else "knob"
-        orient = "vertical"
+    if info.handle == "knob":
+        handle_type = "knob"
+    orient = "horizontal" if info.handle == "horizontal_bar" else "vertical"
     diam = rng.uniform(0.010, 0.016) if handle_type == "bar" else rng.uniform(0.022, 0.035)
     length = rng.uniform(0.09, 0.16)
     return _Front(w, h, handle_type, orient, diam, length)
@@ -154,13 +145,13 @@ def _handle_position(
     rng: np.random.Generator,
     front: _Front,
     probe: BoardGeometry,
-    motion: tuple[bool, FloatArray, bool],
+    info: KindInfo,
 ) -> tuple[float, float]:
-    """``(hy, hz)`` of the handle on the board: the point of the board that moves the most,
-    or the trailing edge when the whole board translates alike (``motion`` as
-    :func:`_motion_class` gives it)."""
+    """``(hy, hz)`` of the handle on the board, as the kind declares (``info.handle_place``):
+    centred across the board, or near its free edge -- the point of the board that moves the
+    most when it swings (beside a vertical hinge: across the board; from a horizontal one: up
+    or down), the trailing edge when it slides."""
     w, h = front.w, front.h
-    rotates, tdir, pulls_out = motion
     knob = front.handle_type == "knob"
     ey = front.diam / 2 if (knob or front.orient == "vertical") else front.length / 2
     ez = front.diam / 2 if (knob or front.orient == "horizontal") else front.length / 2
@@ -178,17 +169,30 @@ def _handle_position(
         ),
     )
     ys = np.array([-margin_y * rng.uniform(0.8, 1.0), 0.0, margin_y * rng.uniform(0.8, 1.0)])
-    if pulls_out:
+    q = 0.25 * float(art_c.q_range[1]) if art_c.q_range[1] > 0 else 0.1
+    if info.handle_place == "centred":
         hy = float(rng.uniform(-0.03, 0.03) * w)
-    elif rotates:
+    elif info.moves == "swings" and abs(float(art_c.axis[2])) < math.sqrt(0.5):
+        # a horizontal hinge: the free edge is the top or the bottom one, centred across
+        margin_z = h / 2 - ez - 0.02
+        zs = np.array([-margin_z, hz, margin_z])
+        D = reg.board_motion(art_c, q)
+        pts = np.stack([np.full(3, 0.03), np.zeros(3), zs], axis=1)
+        moved = np.linalg.norm(transform_points(D, pts) - pts, axis=1)
+        hy, hz = 0.0, float(zs[int(np.argmax(moved))])
+    elif info.moves == "swings":
         D = reg.board_motion(art_c, 0.25 * float(art_c.q_range[1]))
         pts = np.stack([np.full(3, 0.03), ys, np.full(3, hz)], axis=1)
         moved = np.linalg.norm(transform_points(D, pts) - pts, axis=1)
         hy = float(ys[int(np.argmax(moved))])
-    elif abs(tdir[1]) > 0.5:
-        hy = float(ys[0] if tdir[1] > 0 else ys[2])  # trailing edge
-    else:
-        hy = 0.0
+    else:  # the board slides: the trailing edge
+        t = reg.board_motion(art_c, q)[:3, 3]
+        n = float(np.linalg.norm(t))
+        tdir = t / n if n > 1e-9 else np.zeros(3)
+        if abs(tdir[1]) > 0.5:
+            hy = float(ys[0] if tdir[1] > 0 else ys[2])
+        else:
+            hy = 0.0
     return float(np.clip(hy, -margin_y, margin_y)), hz
 
 
@@ -250,8 +254,9 @@ def random_furniture(
     Returns its spec (frame F placed in the WORLD), the board's geometry and the kind's
     articulation in the ``board`` frame.  The variant (e.g. the hinge side) is drawn from the
     kind's ``variants`` unless given.  Nothing here names a kind: the kind's plugin gives the
-    board's articulation and motion, and the shape follows from that motion (a board that
-    slides out along its normal pulls a drawer box, any other moves alone).
+    board's articulation and motion and declares what moves (``KindInfo``): a board that pulls
+    a cavity out (``pulls_out_cavity``) pulls a drawer box, any other moves alone; the handle
+    is ``handle`` placed by ``handle_place``.
     """
     reg = registry or default_registry()
     info = _kind_info(reg, kind)
@@ -262,10 +267,9 @@ def random_furniture(
         )
     thick = float(rng.uniform(0.016, 0.022))
     probe = BoardGeometry(width=0.5, height=0.5, thickness=thick, depth=0.45, variant=var)
-    motion = _motion_class(reg, reg.articulation_for_board(kind, probe))
-    pulls_out = motion[2]
-    front = _draw_front(rng, pulls_out)
-    handle = _handle_position(reg, kind, rng, front, probe, motion)
+    pulls_out = bool(info.pulls_out_cavity)
+    front = _draw_front(rng, info)
+    handle = _handle_position(reg, kind, rng, front, probe, info)
     spec_kw = _spec_fields(rng, front, thick, handle, pulls_out)
     # placement: the board's face 0.6–1.0 m ahead, facing the robot
     dist = float(rng.uniform(0.6, 1.0))

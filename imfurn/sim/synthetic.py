@@ -56,18 +56,45 @@ class SyntheticTrack:
     T_world_board: Pose
 
 
+def free_edge(registry: KindRegistry, kind: str, variant: str) -> tuple[int, float]:
+    """The free edge of a closed board of ``kind`` (``variant``), from its articulation on a
+    0.5 m square probe board: ``(1, ±1)`` for its right / left edge (board y), ``(2, ±1)`` for
+    its top / bottom edge (board z).  A swinging board's free edge is the one farthest from the
+    hinge axis; a sliding board's the trailing one (opposite its motion)."""
+    art = registry.articulation_for_board(
+        kind, BoardGeometry(width=0.5, height=0.5, handle=(0.0, 0.0), variant=variant)
+    )
+    a, o = np.asarray(art.axis, dtype=float), np.asarray(art.origin, dtype=float)
+    if art.joint_type == "revolute":
+        # the board corner / edge mid-points farthest from the hinge axis
+        cand = np.array([[0, 0.25, 0], [0, -0.25, 0], [0, 0, 0.25], [0, 0, -0.25]], dtype=float)
+        rel = cand - o
+        dist = np.linalg.norm(rel - np.outer(rel @ a, a), axis=1)
+        k = int(np.argmax(dist))
+    else:
+        if abs(float(a[1])) >= abs(float(a[2])):
+            return 1, (-1.0 if a[1] > 0 else 1.0)
+        return 2, (-1.0 if a[2] > 0 else 1.0)
+    return (1, 1.0) if k == 0 else (1, -1.0) if k == 1 else (2, 1.0) if k == 2 else (2, -1.0)
+
+
 def random_board(kind: str, rng: np.random.Generator, registry: KindRegistry) -> BoardGeometry:
     """A plausible random closed board for ``kind`` (size, handle, variant)."""
     info = registry.kinds()[kind]
     variant = str(rng.choice(info.variants))
-    joint = info.joint_type
-    if joint == "prismatic" and variant == "default":  # drawer-like: wide, low fronts
+    if info.pulls_out_cavity:  # drawer-like: wide, low fronts
         w, h = rng.uniform(0.35, 0.8), rng.uniform(0.15, 0.35)
-        handle = (rng.uniform(-0.05, 0.05) * w, rng.uniform(-0.1, 0.25) * h)
-    else:  # doors: the handle near the edge away from the hinge (or the leading edge)
+    else:
         w, h = rng.uniform(0.35, 0.8), rng.uniform(0.4, 0.9)
-        edge = -1.0 if variant == "right" else 1.0
-        handle = (edge * rng.uniform(0.3, 0.42) * w, rng.uniform(-0.2, 0.2) * h)
+    if info.handle_place == "centred":
+        handle = (rng.uniform(-0.05, 0.05) * w, rng.uniform(-0.1, 0.25) * h)
+    else:  # near the free edge: away from the hinge, or the trailing edge of a slide
+        axis, edge = free_edge(registry, kind, variant)
+        if axis == 1:
+            handle = (edge * rng.uniform(0.3, 0.42) * w, rng.uniform(-0.2, 0.2) * h)
+        else:
+            hy = rng.uniform(-0.2, 0.2) * w
+            handle = (hy, edge * rng.uniform(0.3, 0.42) * h)
     return BoardGeometry(
         width=float(w),
         height=float(h),

@@ -29,6 +29,10 @@ def imfurn_kinds() -> list[KindInfo]:
             priors=PRIORS,
             variants=["bottom", "top"],
             prior_weight=0.3,
+            moves="swings",  # about a horizontal hinge at the lower or upper edge
+            pulls_out_cavity=False,
+            handle="horizontal_bar",
+            handle_place="free_edge",  # the edge away from the hinge
         )
     ]
 

@@ -35,6 +35,10 @@ class Drawer(Kind):
     motion = "horizontal straight line along the board normal (pull out / push in)"
     priors = PRIORS
     prior_weight = 1.0
+    moves = "slides_out"  # along the board's normal
+    pulls_out_cavity = True  # the drawer box comes out with the front
+    handle = "horizontal_bar"
+    handle_place = "centred"
 
     def fit(self, track: Track) -> KindFit:
         fit = horizontal_line(track)

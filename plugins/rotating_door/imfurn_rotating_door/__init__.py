@@ -42,6 +42,10 @@ class RotatingDoor(Kind):
     priors = PRIORS
     variants = ["left", "right"]
     prior_weight = 1.0
+    moves = "swings"  # about the vertical hinge; +q about the axis turns the board outward
+    pulls_out_cavity = False
+    handle = "vertical_bar"
+    handle_place = "free_edge"  # the edge away from the hinge
 
     def fit(self, track: Track) -> KindFit:
         fit = vertical_hinge(

@@ -36,6 +36,10 @@ class SlidingDoor(Kind):
     priors = PRIORS
     variants = ["left", "right"]
     prior_weight = 0.5
+    moves = "slides_across"  # in the board's own plane
+    pulls_out_cavity = False
+    handle = "vertical_bar"
+    handle_place = "free_edge"  # the trailing edge
 
     def fit(self, track: Track) -> KindFit:
         fit = horizontal_line(track)
