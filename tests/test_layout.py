@@ -66,3 +66,14 @@ def test_imports_run_down_the_stages(path: Path) -> None:
 @pytest.mark.parametrize(("old", "new"), sorted(MOVED.items()))
 def test_old_import_paths_are_the_new_modules(old: str, new: str) -> None:
     assert importlib.import_module(old) is importlib.import_module(new)
+
+
+@pytest.mark.parametrize("path", _library_modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_modules_and_functions_stay_small(path: Path) -> None:
+    """The architecture's size rule: no module over 600 lines, no function over 80."""
+    src = path.read_text()
+    assert len(src.splitlines()) <= 600, f"{path.name} has {len(src.splitlines())} lines"
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            length = node.end_lineno - node.lineno + 1
+            assert length <= 80, f"{path.name}: {node.name} is {length} lines"

@@ -332,6 +332,55 @@ def progress(q: np.ndarray) -> float:
     return abs(float(q[-1] - q[0])) / path if path > 0 else 0.0
 
 
+def _generic_reason(
+    fit: KindFit,
+    track: Track,
+    inl: np.ndarray,
+    qi: np.ndarray,
+    rms: float,
+    forced: bool,
+) -> str | None:
+    """The core's own checks of a plausible-looking fit, the same for every kind: enough
+    samples, enough inliers, a small RMS, one-way progress, not into the furniture, and (when
+    the kind was forced) not held at its prior's bound; the first that fails, or None."""
+    n = track.n
+    reason = None
+    frac = inl.mean()
+    prog = progress(_smooth(qi))
+    if n < MIN_HANDLE_SAMPLES:
+        reason = (
+            f"the handling phase holds only {n} samples; at least {MIN_HANDLE_SAMPLES} are "
+            "needed to tell the kinds apart"
+        )
+    elif frac < MIN_INLIER_FRACTION:
+        reason = (
+            f"only {frac:.0%} of samples lie within {track.threshold * 1000:.0f} mm of the "
+            f"fitted {fit.joint_type} motion"
+        )
+    elif rms > MAX_RMS:
+        reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
+    elif prog < MIN_PROGRESS:
+        reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
+    elif (
+        track.approach_confidence >= DIRECTION_CONFIDENCE
+        and (into := into_furniture_angle(track.positions, inl, track.approach)) is not None
+    ):
+        reason = (
+            f"the hand moves into the furniture ({into:.0f}° from the approach direction); "
+            "opening moves it out of the furniture or along its board"
+        )
+    elif forced and fit.at_bound:
+        held = ", ".join(
+            f"radius {fit.radius:.2f} m" if a == "radius" and fit.radius else a
+            for a in fit.at_bound
+        )
+        reason = (
+            f"the kind does not explain the motion: the fit needs its {held} at the bound "
+            "of the kind's prior"
+        )
+    return reason
+
+
 def score_fit(
     kind: str,
     fit: KindFit,
@@ -361,41 +410,9 @@ def score_fit(
     bic = fit.n_params * np.log(max(n * independent, 2.0)) - 2 * ll
     qi = q[inl] if inl.sum() >= 2 else q
     rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float(np.sqrt(np.mean(r**2)))
-    reason = fit.reason
-    if reason is None:
-        frac = inl.mean()
-        prog = progress(_smooth(qi))
-        if n < MIN_HANDLE_SAMPLES:
-            reason = (
-                f"the handling phase holds only {n} samples; at least {MIN_HANDLE_SAMPLES} are "
-                "needed to tell the kinds apart"
-            )
-        elif frac < MIN_INLIER_FRACTION:
-            reason = (
-                f"only {frac:.0%} of samples lie within {track.threshold * 1000:.0f} mm of the "
-                f"fitted {fit.joint_type} motion"
-            )
-        elif rms > MAX_RMS:
-            reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
-        elif prog < MIN_PROGRESS:
-            reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
-        elif (
-            track.approach_confidence >= DIRECTION_CONFIDENCE
-            and (into := into_furniture_angle(track.positions, inl, track.approach)) is not None
-        ):
-            reason = (
-                f"the hand moves into the furniture ({into:.0f}° from the approach direction); "
-                "opening moves it out of the furniture or along its board"
-            )
-        elif forced and fit.at_bound:
-            held = ", ".join(
-                f"radius {fit.radius:.2f} m" if a == "radius" and fit.radius else a
-                for a in fit.at_bound
-            )
-            reason = (
-                f"the kind does not explain the motion: the fit needs its {held} at the bound "
-                "of the kind's prior"
-            )
+    reason = (
+        fit.reason if fit.reason is not None else _generic_reason(fit, track, inl, qi, rms, forced)
+    )
     art = Articulation(
         kind=kind,
         joint_type=fit.joint_type,  # type: ignore[arg-type]
