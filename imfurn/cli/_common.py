@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from imfurn._files import read_model_file
+from imfurn.limits import MAX_SEED
 from imfurn.models import IMModel
 
 EXIT_OK = 0
@@ -45,8 +46,6 @@ def int_in(lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
-#: the largest seed: keeps it a JSON int64 in a bundle's metadata
-MAX_SEED = 2**63 - 1
 #: an argparse type for ``--seed``
 seed = int_in(0, MAX_SEED)
 

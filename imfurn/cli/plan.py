@@ -93,7 +93,7 @@ def _plan(args: argparse.Namespace) -> int:
     from imfurn._files import check_output_path
     from imfurn.planning import Planner, PlannerConfig, furniture_pose
     from imfurn.planning.maps import Map2D
-    from imfurn.planning.planner import MAX_WORLD_COORD, check_start, check_target_opening
+    from imfurn.planning.planner import check_start, check_target_opening
     from imfurn.report.plan import check_figure_path, plan_figure
     from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
 
@@ -109,12 +109,7 @@ def _plan(args: argparse.Namespace) -> int:
     spec = RobotSpec.load(args.robot) if args.robot else bundled_robot_spec()
     robot = MobileManipulator(spec)
     world_map = Map2D.load(args.map) if args.map else Map2D()
-    if max(abs(args.furniture_pose[0]), abs(args.furniture_pose[1])) > MAX_WORLD_COORD:
-        raise InputError(
-            f"the furniture must stand within {MAX_WORLD_COORD:g} m of the world origin",
-            field="--furniture-pose",
-        )
-    T_wf = furniture_pose(model, args.furniture_pose)
+    T_wf = furniture_pose(model, args.furniture_pose, field="--furniture-pose")
     if args.start is not None:
         check_start(T_wf, args.start[:2], field="--start")
         q0 = robot.configuration(*args.start)

@@ -16,7 +16,8 @@ import numpy as np
 
 from imfurn._types import Config, Pose
 from imfurn.errors import InputError
-from imfurn.geometry import planar_pose
+from imfurn.geometry import planar_pose, rigid_problem
+from imfurn.limits import MAX_WORLD_COORD
 from imfurn.models import IMModel
 
 __all__ = [
@@ -33,51 +34,46 @@ __all__ = [
 #: farthest the robot may start from the furniture frame's origin (m, horizontally): the
 #: approach drives and checks the whole way, so its cost grows with the distance
 MAX_START_DISTANCE = 100.0
-#: largest absolute world coordinate (m) of the furniture and the start pose
-MAX_WORLD_COORD = 1e6
 #: largest opening the planner is asked for, by joint type (rad for revolute, m for prismatic)
 MAX_OPENING = {"revolute": math.pi, "prismatic": 3.0}
 #: most opening steps
 MAX_STEPS = 10_000
 
 
-def furniture_pose(model: IMModel, pose: Any) -> Pose:
+def furniture_pose(model: IMModel, pose: Any, *, field: str = "furniture_pose") -> Pose:
     """``T_world_furniture`` from a 4x4 matrix or ``(X, Y, YAW)``.
 
     With ``(X, Y, YAW)`` the frame stands at ``(X, Y)`` turned by ``YAW`` about z, at the
     model's grasp height ``T_teach_furniture[2, 3]`` (heights are absolute).  A matrix must be
-    rigid with a vertical z axis.  Raises :class:`~imfurn.errors.InputError`.
+    rigid with a vertical z axis.  Either must stand within :data:`MAX_WORLD_COORD` of the
+    origin.  Raises :class:`~imfurn.errors.InputError` naming ``field``.
     """
     arr = np.asarray(pose, dtype=np.float64)
     if arr.shape == (3,):
         if not np.all(np.isfinite(arr)):
-            raise InputError("furniture pose (X, Y, YAW) must be finite", field="furniture_pose")
-        x, y, yaw = arr
-        if max(abs(x), abs(y)) > MAX_WORLD_COORD:
-            raise InputError(
-                f"furniture position must lie within {MAX_WORLD_COORD:g} m of the world origin, "
-                f"got ({x:g}, {y:g})",
-                field="furniture_pose",
-            )
-        T_world_furniture = planar_pose(float(x), float(y), float(yaw))
+            raise InputError("furniture pose (X, Y, YAW) must be finite", field=field)
+        x, y, yaw = (float(v) for v in arr)
+        T_world_furniture = planar_pose(x, y, yaw)
         T_world_furniture[2, 3] = float(model.T_teach_furniture[2, 3])
-        return T_world_furniture
-    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
+    elif arr.shape == (4, 4) and np.all(np.isfinite(arr)):
+        why = rigid_problem(arr)
+        if why is not None:
+            raise InputError(f"furniture pose is not a rigid transform: {why}", field=field)
+        if arr[2, 2] < 1.0 - 1e-6:
+            raise InputError("the furniture frame's z axis must point up", field=field)
+        T_world_furniture = arr.copy()
+    else:
         raise InputError(
             f"furniture pose must be (X, Y, YAW) or a finite 4x4 matrix, got shape {arr.shape}",
-            field="furniture_pose",
+            field=field,
         )
-    R = arr[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise InputError("furniture pose is not a rigid transform", field="furniture_pose")
-    if R[2, 2] < 1.0 - 1e-6:
-        raise InputError("the furniture frame's z axis must point up", field="furniture_pose")
-    if float(np.max(np.abs(arr[:3, 3]))) > MAX_WORLD_COORD:
+    if float(np.max(np.abs(T_world_furniture[:2, 3]))) > MAX_WORLD_COORD:
         raise InputError(
-            f"furniture position must lie within {MAX_WORLD_COORD:g} m of the world origin",
-            field="furniture_pose",
+            f"furniture position must lie within {MAX_WORLD_COORD:g} m of the world origin, "
+            f"got ({T_world_furniture[0, 3]:g}, {T_world_furniture[1, 3]:g})",
+            field=field,
         )
-    return arr.copy()
+    return T_world_furniture
 
 
 def check_target_opening(model: IMModel, target: float | None, *, field: str = "target") -> float:

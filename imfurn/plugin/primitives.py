@@ -422,6 +422,21 @@ def _hinge_ml(
     return x
 
 
+def level_line_reason(fit: KindFit, priors: dict[str, float], one: str, many: str) -> str | None:
+    """Why a :func:`horizontal_line` fit is no ``one`` (e.g. ``"drawer"``, plural ``many``): it
+    rises more than ``priors["max_elevation_deg"]`` from the horizontal, or its travel lies
+    outside ``[priors["min_travel"], priors["max_travel"]]`` (m); None when it passes."""
+    travel = float(np.ptp(fit.q))
+    elevation = fit.params["elevation_deg"]
+    if elevation > priors["max_elevation_deg"]:
+        return f"the line rises {elevation:.0f}° from the horizontal; {many} run level"
+    if travel > priors["max_travel"]:
+        return f"it moves {travel:.2f} m; no {one} runs further than {priors['max_travel']:g} m"
+    if travel < priors["min_travel"]:
+        return f"it moves only {travel * 1000:.0f} mm"
+    return None
+
+
 def half_normal_log_prior(angle_deg: float, sigma_deg: float, confidence: float) -> float:
     """Log density (per radian) of a half-normal prior on an angle that should be near zero,
     weighed by how much the approach direction is trusted (0 = not at all).

@@ -22,6 +22,7 @@ from imfurn._types import Pose
 from imfurn.errors import InputError
 from imfurn.geometry import transform_points
 from imfurn.io.session import TeachSession, robot_reference
+from imfurn.limits import MAX_SEED
 from imfurn.models import Articulation, BoardGeometry, KindInfo, TeachLog
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
@@ -484,9 +485,13 @@ def _capture(
 
 
 def _check_seed(seed: object) -> None:
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+    if (
+        isinstance(seed, bool)
+        or not isinstance(seed, int | np.integer)
+        or not 0 <= seed <= MAX_SEED
+    ):
         raise InputError(
-            f"the seed must be an integer from 0 to 2**63 - 1, got {seed!r}", field="seed"
+            f"the seed must be an integer from 0 to {MAX_SEED}, got {seed!r}", field="seed"
         )
 
 

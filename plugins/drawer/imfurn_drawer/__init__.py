@@ -12,7 +12,12 @@ import numpy as np
 from imfurn.geometry import prismatic_motion
 from imfurn.models import Articulation, BoardGeometry
 from imfurn.plugin import Kind, register_kind
-from imfurn.plugin.primitives import half_normal_log_prior, horizontal_line, square_to_board
+from imfurn.plugin.primitives import (
+    half_normal_log_prior,
+    horizontal_line,
+    level_line_reason,
+    square_to_board,
+)
 from imfurn.plugin.scoring import KindFit, Track
 
 KIND = "drawer"
@@ -42,15 +47,10 @@ class Drawer(Kind):
 
     def fit(self, track: Track) -> KindFit:
         fit = horizontal_line(track)
-        travel = float(np.ptp(fit.q))
-        elevation = fit.params["elevation_deg"]
         angle = fit.params.get("approach_angle_deg")
-        if elevation > PRIORS["max_elevation_deg"]:
-            fit.reason = f"the line rises {elevation:.0f}° from the horizontal; drawers run level"
-        elif travel > PRIORS["max_travel"]:
-            fit.reason = f"it moves {travel:.2f} m; no drawer runs further than 1 m"
-        elif travel < PRIORS["min_travel"]:
-            fit.reason = f"it moves only {travel * 1000:.0f} mm"
+        reason = level_line_reason(fit, PRIORS, "drawer", "drawers")
+        if reason is not None:
+            fit.reason = reason
         elif (
             angle is not None
             and track.approach_confidence >= 0.5

@@ -12,7 +12,12 @@ import numpy as np
 from imfurn.geometry import prismatic_motion
 from imfurn.models import Articulation, BoardGeometry
 from imfurn.plugin import Kind, register_kind
-from imfurn.plugin.primitives import half_normal_log_prior, horizontal_line, square_to_board
+from imfurn.plugin.primitives import (
+    half_normal_log_prior,
+    horizontal_line,
+    level_line_reason,
+    square_to_board,
+)
 from imfurn.plugin.scoring import KindFit, Track
 
 KIND = "sliding_door"
@@ -43,18 +48,11 @@ class SlidingDoor(Kind):
 
     def fit(self, track: Track) -> KindFit:
         fit = horizontal_line(track)
-        travel = float(np.ptp(fit.q))
-        elevation = fit.params["elevation_deg"]
         angle = fit.params.get("approach_angle_deg")
         cross = None if angle is None else 90.0 - angle
-        if elevation > PRIORS["max_elevation_deg"]:
-            fit.reason = (
-                f"the line rises {elevation:.0f}° from the horizontal; sliding doors run level"
-            )
-        elif travel > PRIORS["max_travel"]:
-            fit.reason = f"it moves {travel:.2f} m; no sliding door runs further than 2 m"
-        elif travel < PRIORS["min_travel"]:
-            fit.reason = f"it moves only {travel * 1000:.0f} mm"
+        reason = level_line_reason(fit, PRIORS, "sliding door", "sliding doors")
+        if reason is not None:
+            fit.reason = reason
         elif (
             cross is not None
             and track.approach_confidence >= 0.5
