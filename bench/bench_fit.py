@@ -18,7 +18,10 @@ Modes: how much the fitter is told besides positions.
 Positions-only section: positions alone, with the approach given within ±5° (the true one
 turned about the vertical by a random angle up to 5°) and without it — per kind, and for the
 motions no kind explains (imfurn.sim.negatives: random walk, 2 cm circle, 3 m pull, vertical
-lift, flap about a horizontal hinge), which must be refused.
+lift, flap about a horizontal hinge), which must be refused.  Fitted with the built-in kinds
+only (a third-party flap kind, if installed, would rightly take the flaps).
+
+    python bench/bench_fit.py --positions-only --n 200 --seed 7
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import numpy as np  # noqa: E402
 import imfurn  # noqa: E402
 from imfurn.errors import NoKindFits  # noqa: E402
 from imfurn.geometry import axis_angle_to, rotation_about  # noqa: E402
+from imfurn.plugin.registry import KindRegistry, get_plugin_manager  # noqa: E402
 from imfurn.sim.negatives import NEGATIVE_MOTIONS, negative_track  # noqa: E402
 from imfurn.sim.synthetic import synthetic_track  # noqa: E402
 
@@ -94,33 +98,45 @@ def run(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
 POSITIONS_MODES = ("approach ±5°", "none")
 
 
+def built_ins() -> KindRegistry:
+    """The registry of the built-in kinds alone."""
+    return get_plugin_manager(only=list(KINDS))
+
+
 def _perturbed(approach: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``approach`` turned about the vertical by a random angle of up to 5°."""
     return rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.uniform(-5, 5))) @ approach
 
 
-def run_positions(kind: str, mode: str, n: int, seed: int) -> dict[str, float]:
-    """Positions alone: right kind %, and the handling bounds' error (samples)."""
+def run_positions(
+    kind: str, mode: str, n: int, seed: int, reg: KindRegistry
+) -> tuple[dict[str, float], dict[str, int]]:
+    """Positions alone: right kind %, the handling bounds' error (samples), and what the
+    others were taken for (or refused)."""
     rng = np.random.default_rng([seed, KINDS.index(kind), 7])
-    right, bound_err = 0, []
+    right, bound_err, wrong = 0, [], {}
     for _ in range(n):
         st = synthetic_track(kind, rng)
         kw: dict = {"times": st.times}
         if mode != "none":
             kw["approach"] = _perturbed(st.approach, rng)
         try:
-            an = imfurn.analyse_track(st.positions, **kw)
+            an = imfurn.analyse_track(st.positions, registry=reg, **kw)
         except NoKindFits:
+            wrong["refused"] = wrong.get("refused", 0) + 1
             continue
         if an.articulation.kind != kind:
+            wrong[an.articulation.kind] = wrong.get(an.articulation.kind, 0) + 1
             continue
         right += 1
         (s, e), (ts, te) = an.phases.handle, st.phases.handle
         bound_err.append(max(abs(s - ts), abs(e - te)))
-    return {"right": 100.0 * right / n, **_spread(bound_err)}
+    return {"right": 100.0 * right / n, **_spread(bound_err)}, wrong
 
 
-def run_negative(motion: str, mode: str, n: int, seed: int) -> tuple[float, dict[str, int]]:
+def run_negative(
+    motion: str, mode: str, n: int, seed: int, reg: KindRegistry
+) -> tuple[float, dict[str, int]]:
     """Motions no kind explains: % refused, and what the others were taken for."""
     rng = np.random.default_rng([seed, 100 + NEGATIVE_MOTIONS.index(motion)])
     refused, taken = 0, {}
@@ -130,7 +146,7 @@ def run_negative(motion: str, mode: str, n: int, seed: int) -> tuple[float, dict
         if mode != "none":
             kw["approach"] = _perturbed(t.approach, rng)
         try:
-            k = imfurn.analyse_track(t.positions, **kw).articulation.kind
+            k = imfurn.analyse_track(t.positions, registry=reg, **kw).articulation.kind
         except NoKindFits:
             refused += 1
             continue
@@ -149,17 +165,20 @@ def _spread(x: list[float]) -> dict[str, float]:
 
 
 def positions_only(n: int, seed: int) -> None:
+    reg = built_ins()
     print(
-        "\nPositions only (no orientations, no gripper)\n"
-        "\n| approach | kind | right kind % | bounds err. median / p95 / worst (samples) |"
-        "\n|---|---|---|---|"
+        f"\nPositions only (no orientations, no gripper), {n} tracks each, seed {seed}, "
+        "the built-in kinds only\n"
+        "\n| approach | kind | right kind % | taken for | bounds err. median / p95 / worst "
+        "(samples) |\n|---|---|---|---|---|"
     )
     for mode in POSITIONS_MODES:
         for kind in KINDS:
-            r = run_positions(kind, mode, n, seed)
+            r, wrong = run_positions(kind, mode, n, seed, reg)
+            other = ", ".join(f"{k} {v}" for k, v in sorted(wrong.items())) or "-"
             print(
-                f"| {mode} | {kind} | {r['right']:.0f} | {r['median']:.0f} / {r['p95']:.0f} "
-                f"/ {r['worst']:.0f} |"
+                f"| {mode} | {kind} | {r['right']:.1f} | {other} | {r['median']:.0f} / "
+                f"{r['p95']:.0f} / {r['worst']:.0f} |"
             )
     print(
         "\nNegatives: motions no kind explains, positions only\n"
@@ -167,16 +186,20 @@ def positions_only(n: int, seed: int) -> None:
     )
     for mode in POSITIONS_MODES:
         for motion in NEGATIVE_MOTIONS:
-            pct, taken = run_negative(motion, mode, n, seed)
+            pct, taken = run_negative(motion, mode, n, seed, reg)
             other = ", ".join(f"{k} {v}" for k, v in sorted(taken.items())) or "-"
-            print(f"| {mode} | {motion} | {pct:.0f} | {other} |")
+            print(f"| {mode} | {motion} | {pct:.1f} | {other} |")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=100, help="cases per kind and mode")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--positions-only", action="store_true", help="only the positions-only section")
     args = ap.parse_args()
+    if args.positions_only:
+        positions_only(args.n, args.seed)
+        return
     print(f"{args.n} synthetic tracks per kind and mode, seed {args.seed}\n")
     print(
         "| mode | kind | right kind % | line dir. err. median (°) | hinge err. median (mm) "

@@ -88,7 +88,8 @@ def test_approach_from_orientations_and_from_the_insertion():
     assert an.approach_source == "orientations"
     assert np.degrees(axis_angle_to(an.track.approach, st.approach)) < 10
     an = imfurn.analyse_track(st.positions)
-    assert an.approach_source == "approach phase"
+    assert an.approach_source == "insertion"  # into the grasp found by the teaching phases
+    assert np.degrees(axis_angle_to(an.track.approach, st.approach)) < 10
 
 
 # ----------------------------------------------------------------------------- rejection
@@ -137,7 +138,8 @@ def test_no_kind_message_names_the_best_candidate_and_the_reason():
     msg = str(exc.value)
     assert "best candidate" in msg and ":" in msg
     kinds = [k for k, _ in exc.value.candidates]
-    assert set(kinds) == {"drawer", "sliding_door", "rotating_door"}
+    assert set(kinds) == set(imfurn.default_registry().kinds())  # every installed kind says why
+    assert set(kinds) >= {"drawer", "sliding_door", "rotating_door"}
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -435,7 +437,7 @@ def test_a_handling_phase_of_too_few_samples_is_no_kind():
     g[s : s + 5] = 0.0
     with pytest.raises(NoKindFits, match="holds only 5 samples; at least 8") as exc:
         imfurn.fit_track(st.positions, gripper=g)
-    assert {k for k, _ in exc.value.candidates} == {"drawer", "sliding_door", "rotating_door"}
+    assert {k for k, _ in exc.value.candidates} == set(imfurn.default_registry().kinds())
 
 
 def test_a_forced_kind_whose_fit_sits_at_its_priors_bound_is_no_fit():

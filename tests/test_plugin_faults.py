@@ -86,7 +86,9 @@ def without_plugin(drawer_track):
 
 
 def _check_isolated(drawer_track, without_plugin, mode: str, match: str) -> None:
-    reg = get_plugin_manager()
+    # the built-ins and the faulty plugin only: a third-party kind installed beside them
+    # shares the scores' noise and turn scales, which is not what this test is about
+    reg = get_plugin_manager(only=[*BUILT_IN, "zz_faulty"])
     assert "zz" in reg.kinds()
     P = drawer_track.positions.copy()
     an = imfurn.analyse_track(P, orientations=drawer_track.orientations, registry=reg)
@@ -104,7 +106,7 @@ def _check_isolated(drawer_track, without_plugin, mode: str, match: str) -> None
     status = {s.name: s for s in reg.statuses()}["zz_faulty"]
     if not mode.endswith(":none"):
         assert status.status == "faulty" and re.search(match, status.reason)
-        strict = get_plugin_manager(strict=True)
+        strict = get_plugin_manager(only=[*BUILT_IN, "zz_faulty"], strict=True)
         with pytest.raises(PluginError, match="zz_faulty"):
             imfurn.analyse_track(P, orientations=drawer_track.orientations, registry=strict)
 
@@ -123,7 +125,7 @@ def test_a_faulty_board_motion_costs_only_its_kind(site, drawer_track, without_p
 
 def test_a_faulty_kind_is_a_candidate_of_no_kind_fits(site):
     _install(site, "fit:joint_type")
-    reg = get_plugin_manager()
+    reg = get_plugin_manager(only=[*BUILT_IN, "zz_faulty"])
     rng = np.random.default_rng(1)
     walk = np.cumsum(rng.normal(0, 0.02, (80, 3)), axis=0) + [0.6, 0, 0.8]
     with pytest.raises(NoKindFits) as exc:

@@ -49,8 +49,9 @@ def test_environment_variable_restricts_plugins(monkeypatch):
     monkeypatch.setenv("IMFURN_PLUGINS", "drawer,rotating_door")
     reg = get_plugin_manager()
     assert set(reg.kinds()) == {"drawer", "rotating_door"}
-    disabled = [s for s in reg.statuses() if s.status == "disabled"]
-    assert [s.name for s in disabled] == ["sliding_door"]
+    disabled = {s.name for s in reg.statuses() if s.status == "disabled"}
+    # every other installed plugin is disabled too (a third-party kind may be installed)
+    assert "sliding_door" in disabled and not disabled & {"drawer", "rotating_door"}
     monkeypatch.setenv("IMFURN_PLUGINS", "")
     assert get_plugin_manager().kinds() == {}
 

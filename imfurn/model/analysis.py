@@ -18,11 +18,18 @@ from imfurn.errors import NoKindFits, PluginError
 from imfurn.geometry import horizontal_unit, local_noise
 from imfurn.model.inputs import MAX_SAMPLES, TrackInput, check_track_input, read_only
 from imfurn.model.segmentation import (
+    PHASE_TRIM_FRACTION,
+    grasp_index,
+    grasp_start,
     handle_from_constraint,
     handle_from_gripper,
+    handle_from_phases,
     insertion_direction,
+    lightly_smoothed,
+    moved_along,
     phases_from_handle,
     returns_to_start,
+    robust_smoothed,
     trim_ends,
 )
 from imfurn.models import Articulation, Phases
@@ -60,11 +67,16 @@ __all__ = [
 MAX_SEGMENTATION_NOISE = 0.008
 #: How far each source of the approach direction is trusted (1 = given by the caller).
 #: Hard limits on directions apply from 0.5 up; below, priors are soft.
-APPROACH_CONFIDENCE = {"given": 1.0, "orientations": 0.8, "approach phase": 0.4}
+APPROACH_CONFIDENCE = {
+    "given": 1.0,
+    "orientations": 0.8,
+    "insertion": 0.45,
+    "approach phase": 0.4,
+}
 #: How far (degrees, 1 σ) each source of the approach may be off the board's normal: a caller
 #: knows the furniture's pose; a gripper closed on a handle sits square to the board within a
 #: degree or two; the direction of the insertion is a person's.
-APPROACH_SIGMA_DEG = {"given": 1.0, "orientations": 1.5, "approach phase": 5.0}
+APPROACH_SIGMA_DEG = {"given": 1.0, "orientations": 1.5, "insertion": 5.0, "approach phase": 5.0}
 
 
 @dataclass(frozen=True)
@@ -204,6 +216,12 @@ class _TrackFitter:
         self.forced = forced
         self.trim_fraction = 0.2 if returns_to_start(track_input.positions) else 0.1
         self._attempts: dict[tuple[int, int], _Attempt] = {}
+        self._smoothed = robust_smoothed(track_input.positions)
+        self._light = lightly_smoothed(track_input.positions)
+        #: the spans fitted run from the grasp to the release (teaching-track phases), and the
+        #: first sample after the grasp (where the insertion, and so the approach, ends)
+        self.whole = False
+        self.grasp: int | None = None
 
     def fit_span(
         self, start: int, stop: int, approach: Vec3 | None, approach_source: str
@@ -221,12 +239,16 @@ class _TrackFitter:
                 fits[k] = f
             else:
                 failed[k] = why or "no fit"
-        scored = _score_fits(self.reg, fits, failed, track, self.forced)
+        scored = _score_fits(self.reg, fits, failed, track, self.forced, self.whole)
         return _Attempt(scored, track, start, stop, approach_source, failed)
 
     def _fit(self, start: int, stop: int) -> _Attempt:
         """:meth:`fit_span` with the approach as found for the phase starting at ``start``."""
-        approach, approach_source = _approach(self.input, start)
+        # the insertion ends at the grasp found by the phases, wherever the span was trimmed
+        at = start if self.grasp is None else self.grasp
+        approach, approach_source = _approach(self.input, at)
+        if approach_source == "approach phase" and self.grasp is not None:
+            approach_source = "insertion"  # into the grasp the phases found: a real insertion
         return self.fit_span(start, stop, approach, approach_source)
 
     def attempt(self, s0: int, e0: int) -> _Attempt:
@@ -274,7 +296,69 @@ class _TrackFitter:
         def plausible(a0: int, b0: int) -> bool:
             return any(sf.reason is None for sf in self.attempt(a0, b0).scored)
 
+        if returns_to_start(inp.positions):
+            grasp = grasp_index(inp.positions, inp.up, inp.approach)
+            trim, self.trim_fraction = self.trim_fraction, PHASE_TRIM_FRACTION
+            self.whole = True
+            self.grasp = None if grasp is None else grasp_start(inp.positions, grasp)
+            span = handle_from_phases(
+                inp.positions, inp.up, self.accepted, inp.approach, grasp=grasp
+            )
+            if span is not None:
+                return span
+            self.trim_fraction, self.whole, self.grasp = trim, False, None
+            self._attempts.clear()
         return handle_from_constraint(inp.positions, candidates, plausible, noise=seg_noise)
+
+    def accepted(self, a0: int, b0: int) -> tuple[int, int, np.ndarray] | None:
+        """The final fit of the handling phase ``[a0, b0)`` (:meth:`attempt`): the span it was
+        fitted to (trimmed at its ends) and the joint coordinate of its best plausible kind in
+        metres of hand travel (interpolated between inliers at outliers).  None when no kind
+        is plausible, when the hand goes on along the kind's motion after the span
+        (:meth:`_continues`), or when the kind's travel is less than
+        :data:`~imfurn.model.segmentation.MIN_EFFICIENCY` of the hand's path
+        (:func:`~imfurn.model.segmentation.moved_along`)."""
+        found = self.attempt(a0, b0)
+        best = next((sf for sf in found.scored if sf.reason is None), None)
+        if best is None or best.q is None:
+            return None
+        if self._continues(found, best.kind):
+            return None
+        scale = best.articulation.radius if best.articulation.joint_type == "revolute" else 1.0
+        q = best.q * float(scale or 1.0)
+        inl = best.inliers if best.inliers.sum() >= 2 else np.ones(len(q), dtype=bool)
+        if not moved_along(q[inl], self._light[found.start : found.stop][inl], net=True):
+            return None  # the hand went about the handle more than along the kind's motion
+        idx = np.arange(len(q))
+        return found.start, found.stop, np.interp(idx, idx[inl], q[inl])  # outliers bridged
+
+    def _continues(self, found: _Attempt, kind: str) -> bool:
+        """Whether the hand goes on along ``kind``'s motion after the end of ``found``, by
+        more than a retreat: then the stretch is a piece of a longer motion, not a handling
+        phase ending at the release.  The samples until the hand is :data:`CONTINUE_PATH` m
+        from where the stretch ends are fitted with the stretch: they go on along it when at
+        least :data:`CONTINUE_INLIERS` of them are inliers and they carry the joint on by more
+        than :data:`CONTINUE_TRAVEL` m."""
+        S = self._smoothed
+        s, e = found.start, found.stop
+        away = np.flatnonzero(np.linalg.norm(S[e:] - S[e - 1], axis=1) >= CONTINUE_PATH)
+        stop = e + int(away[0]) + 1 if len(away) else self.input.n
+        if stop - e < 3:
+            return False
+        track = _span_track(
+            self.input, s, stop, found.track.approach, found.approach_source, self.seed
+        )
+        fit = _fit(self.reg, kind, track)[0]
+        if fit is None:
+            return False
+        tail = slice(e - s, stop - s)
+        inl = fit.residuals[tail] < track.threshold
+        if inl.mean() < CONTINUE_INLIERS:
+            return False
+        q = fit.q * fit.scale
+        head = q[: e - s][fit.residuals[: e - s] < track.threshold]
+        reach = float(np.max(head)) if len(head) else float(q[e - s - 1])
+        return float(np.median(q[tail][inl][-3:])) - reach > CONTINUE_TRAVEL
 
     def with_grip_approach(self, found: _Attempt) -> _Attempt:
         """``found`` refitted with the approach from the grip over the whole handling phase
@@ -323,6 +407,7 @@ def _score_fits(
     failed: dict[str, str],
     track: Track,
     forced: bool,
+    whole: bool = False,
 ) -> list[ScoredFit]:
     """The scored fits, plausible ones first and each group best first.  A kind without a
     usable board motion cannot be scored on the hand's turning: it joins ``failed`` (updated
@@ -346,7 +431,15 @@ def _score_fits(
         fits = {k: f for k, f in fits.items() if k not in broken}
     scored = [
         score_fit(
-            k, f, track, sigma, infos[k].prior_weight, independent=indep, turn_ll=t, forced=forced
+            k,
+            f,
+            track,
+            sigma,
+            infos[k].prior_weight,
+            independent=indep,
+            turn_ll=t,
+            forced=forced,
+            whole=whole,
         )
         for (k, f), t in zip(fits.items(), turn, strict=True)
     ]
@@ -355,6 +448,15 @@ def _score_fits(
 
 
 # ----------------------------------------------------------------------------- helpers
+
+#: A stretch is no handling phase when the hand goes on along its kind's motion after it: over
+#: the samples until the hand is CONTINUE_PATH (m) from the stretch's end, by more than
+#: CONTINUE_TRAVEL (m) — longer than a retreat after letting go
+#: (:data:`~imfurn.model.segmentation.RETREAT`) and what the return may add along a line.
+CONTINUE_PATH = 0.3
+CONTINUE_TRAVEL = 0.18
+#: ... of which at least this fraction are inliers of the fit (gross outliers are the rest).
+CONTINUE_INLIERS = 0.6
 
 #: Samples per kind at which the board's rotation is asked of the plugin to score the turning.
 TURN_SAMPLES = 12

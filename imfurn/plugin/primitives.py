@@ -422,18 +422,34 @@ def _hinge_ml(
     return x
 
 
-def level_line_reason(fit: KindFit, priors: dict[str, float], one: str, many: str) -> str | None:
+def level_line_reason(
+    fit: KindFit,
+    priors: dict[str, float],
+    one: str,
+    many: str,
+    threshold: float | None = None,
+) -> str | None:
     """Why a :func:`horizontal_line` fit is no ``one`` (e.g. ``"drawer"``, plural ``many``): it
     rises more than ``priors["max_elevation_deg"]`` from the horizontal, or its travel lies
-    outside ``[priors["min_travel"], priors["max_travel"]]`` (m); None when it passes."""
-    travel = float(np.ptp(fit.q))
+    outside ``[priors["min_travel"], priors["max_travel"]]`` (m); None when it passes.  The
+    travel is that of the samples within ``threshold`` (m) of the line when given (an outlier
+    displaced along the line does not lengthen it), else of all; it must reach the minimum
+    both as its range and as the net progress from its first samples to its last (medians of
+    three: the noise at the ends of a hand wobbling on the spot is no travel)."""
+    q = np.asarray(fit.q, dtype=np.float64)
+    if threshold is not None:
+        inl = np.asarray(fit.residuals) < threshold
+        q = q[inl] if inl.sum() >= 2 else q
+    travel = float(np.ptp(q))
+    k = max(1, min(3, len(q) // 3))
+    net = abs(float(np.median(q[-k:]) - np.median(q[:k])))  # medians: noise at the ends
     elevation = fit.params["elevation_deg"]
     if elevation > priors["max_elevation_deg"]:
         return f"the line rises {elevation:.0f}° from the horizontal; {many} run level"
     if travel > priors["max_travel"]:
         return f"it moves {travel:.2f} m; no {one} runs further than {priors['max_travel']:g} m"
-    if travel < priors["min_travel"]:
-        return f"it moves only {travel * 1000:.0f} mm"
+    if min(travel, net) < priors["min_travel"]:
+        return f"it moves only {min(travel, net) * 1000:.0f} mm"
     return None
 
 

@@ -26,6 +26,11 @@ MIN_THRESHOLD = 0.01
 #: Generic plausibility: at least this fraction of inliers, and inlier RMS below this bound.
 MIN_INLIER_FRACTION = 0.6
 MAX_RMS = 0.015
+#: ... and where the stretch is known to run from the grasp to the release (a teaching track
+#: segmented by its phases), so that nothing but gross outliers should be left over: a
+#: wandering hand fits a line or an arc no better than this.
+PHASE_MIN_INLIER_FRACTION = 0.7
+PHASE_MAX_RMS = 0.012
 #: Net progress of q over its path length: a person opening furniture moves one way.
 MIN_PROGRESS = 0.5
 #: Opening moves the hand out of the furniture (a drawer, a door) or along its board (a sliding
@@ -34,9 +39,14 @@ MIN_PROGRESS = 0.5
 MAX_INTO_ANGLE_DEG = 60.0
 #: ... judged only when the net motion is at least this long (m), and when the approach is
 #: trusted this far (given, or from the hand's orientations; the direction of the insertion is
-#: not yet reliable enough: it refused real door tracks in the benchmark).
+#: off by more than 30° in 2-4 % of synthetic teaching tracks, enough to put a sliding door's
+#: motion within 60° of it).
 MIN_NET_MOTION = 0.03
 DIRECTION_CONFIDENCE = 0.5
+#: From this confidence the approach tells a motion out of the furniture from one into it —
+#: what the kinds' sign checks ask (:func:`direction_known`): the insertion into a grasp found
+#: by the teaching phases is never that far off.
+SIGN_CONFIDENCE = 0.45
 #: Smallest noise scale (rad) of the hand's turning in the likelihood of its orientations.
 MIN_TURN_SIGMA = np.radians(2.0)
 #: Fraction of orientation samples treated as the hand turning on the handle (slip, re-grip).
@@ -339,25 +349,29 @@ def _generic_reason(
     qi: np.ndarray,
     rms: float,
     forced: bool,
+    whole: bool = False,
 ) -> str | None:
     """The core's own checks of a plausible-looking fit, the same for every kind: enough
     samples, enough inliers, a small RMS, one-way progress, not into the furniture, and (when
-    the kind was forced) not held at its prior's bound; the first that fails, or None."""
+    the kind was forced) not held at its prior's bound; the first that fails, or None.
+    ``whole``: the track runs from the grasp to the release (stricter inliers and RMS)."""
     n = track.n
     reason = None
     frac = inl.mean()
     prog = progress(_smooth(qi))
+    min_frac = PHASE_MIN_INLIER_FRACTION if whole else MIN_INLIER_FRACTION
+    max_rms = PHASE_MAX_RMS if whole else MAX_RMS
     if n < MIN_HANDLE_SAMPLES:
         reason = (
             f"the handling phase holds only {n} samples; at least {MIN_HANDLE_SAMPLES} are "
             "needed to tell the kinds apart"
         )
-    elif frac < MIN_INLIER_FRACTION:
+    elif frac < min_frac:
         reason = (
             f"only {frac:.0%} of samples lie within {track.threshold * 1000:.0f} mm of the "
             f"fitted {fit.joint_type} motion"
         )
-    elif rms > MAX_RMS:
+    elif rms > max_rms:
         reason = f"the motion deviates {rms * 1000:.0f} mm RMS from the fitted curve"
     elif prog < MIN_PROGRESS:
         reason = f"the motion goes back and forth (net progress {prog:.0%} of its path)"
@@ -391,6 +405,7 @@ def score_fit(
     independent: float = 1.0,
     turn_ll: float = 0.0,
     forced: bool = False,
+    whole: bool = False,
 ) -> ScoredFit:
     """Turn a plugin's :class:`KindFit` into a scored :class:`Articulation` (core statistics).
 
@@ -400,6 +415,8 @@ def score_fit(
     (:func:`turn_log_likelihood`, already scaled), 0 when they are not known.  ``forced``: the
     kind was asked for by name, so a fit held at its prior's bound (``fit.at_bound``) is
     rejected — with no other kind to lose to, its prior's penalty alone would not reject it.
+    ``whole``: the track is known to run from the grasp to the release (the stricter
+    :data:`PHASE_MIN_INLIER_FRACTION` and :data:`PHASE_MAX_RMS` apply).
     """
     r = np.asarray(fit.residuals, dtype=np.float64)
     q = np.asarray(fit.q, dtype=np.float64)
@@ -411,7 +428,9 @@ def score_fit(
     qi = q[inl] if inl.sum() >= 2 else q
     rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float(np.sqrt(np.mean(r**2)))
     reason = (
-        fit.reason if fit.reason is not None else _generic_reason(fit, track, inl, qi, rms, forced)
+        fit.reason
+        if fit.reason is not None
+        else _generic_reason(fit, track, inl, qi, rms, forced, whole)
     )
     art = Articulation(
         kind=kind,
@@ -435,14 +454,23 @@ def score_fit(
     return ScoredFit(kind, art, score, reason, inl, q)
 
 
+def direction_known(track: Track) -> bool:
+    """Whether ``track.approach`` is trusted enough to tell a motion out of the furniture from
+    one into it (:data:`SIGN_CONFIDENCE`): for a kind's checks of the sign of its motion (a
+    drawer comes out, a door's arc starts out of the board), which an error of tens of degrees
+    cannot flip — not for limits on angles."""
+    return track.approach is not None and track.approach_confidence >= SIGN_CONFIDENCE
+
+
 def net_motion(positions: np.ndarray, inliers: np.ndarray) -> np.ndarray:
     """The hand's net displacement over a handling phase: from the median of its first few
-    inliers to the median of its last few (medians shrug off an outlier)."""
+    inliers to the median of its last few (three from nine inliers on: medians shrug off an
+    outlier that happens to lie on the fitted curve)."""
     P = np.asarray(positions, dtype=np.float64)
     idx = np.flatnonzero(inliers)
     if len(idx) < 2:
         idx = np.arange(len(P))
-    k = max(1, min(3, len(idx) // 5))
+    k = max(1, min(3, len(idx) // 3))
     return np.median(P[idx[-k:]], axis=0) - np.median(P[idx[:k]], axis=0)
 
 

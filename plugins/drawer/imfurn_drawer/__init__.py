@@ -2,7 +2,7 @@
 
 Prior knowledge (Table I of the paper: "pulling horizontal back or front trajectory"): the hand
 moves on a horizontal straight line, along the direction from which it approached the board,
-by a few centimetres up to about a metre.
+by a few centimetres up to about a metre, out of the furniture (against the approach).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from imfurn.plugin.primitives import (
     level_line_reason,
     square_to_board,
 )
-from imfurn.plugin.scoring import KindFit, Track
+from imfurn.plugin.scoring import KindFit, Track, direction_known
 
 KIND = "drawer"
 PRIORS = {
@@ -48,9 +48,14 @@ class Drawer(Kind):
     def fit(self, track: Track) -> KindFit:
         fit = horizontal_line(track)
         angle = fit.params.get("approach_angle_deg")
-        reason = level_line_reason(fit, PRIORS, "drawer", "drawers")
+        reason = level_line_reason(fit, PRIORS, "drawer", "drawers", track.threshold)
+        into = float(fit.axis @ track.approach) if direction_known(track) else None
         if reason is not None:
             fit.reason = reason
+        elif into is not None and into > 0:
+            # the line's axis points the way the hand moved: a drawer comes out towards the
+            # person, against the approach, never further in
+            fit.reason = "the hand moves into the furniture; a drawer is pulled out of it"
         elif (
             angle is not None
             and track.approach_confidence >= 0.5

@@ -2,7 +2,8 @@
 
 Prior knowledge (Table I of the paper: "pulling rotational trajectory along fixed vertical
 axis"): the hand moves on a horizontal circular arc about a vertical axis at one edge of the
-board; the radius (the grasp's distance from the hinge) is that of a real door, 12 cm to 1.5 m.
+board; the radius (the grasp's distance from the hinge) is that of a real door, 12 cm to 1.5 m;
+the arc is level and starts out of the furniture (the door swings towards the person).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from imfurn.geometry import revolute_motion
 from imfurn.models import Articulation, BoardGeometry
 from imfurn.plugin import Kind, register_kind
 from imfurn.plugin.primitives import uniform_angle_log_prior, vertical_hinge
-from imfurn.plugin.scoring import KindFit, Track
+from imfurn.plugin.scoring import KindFit, Track, direction_known, net_motion
 
 KIND = "rotating_door"
 PRIORS = {
@@ -26,6 +27,8 @@ PRIORS = {
     "straight_log_prior": -6.0,  # penalty when the fit needs the widest door allowed
     "typical_min_swept_deg": 25.0,  # soft: teaching swings a door at least this far
     "swept_sigma_deg": 5.0,
+    "min_travel": 0.05,  # m: the hand's net displacement; a taught opening lets something in
+    "max_elevation_deg": 10.0,  # the grasp's chord rises no more than this: the arc is level
     "max_hinge_off_plane_deg": 50.0,  # hinge direction from the grasp vs. the board's plane
     "hinge_plane_free_deg": 25.0,  # soft: within this, any angle off the plane is as likely
     "hinge_plane_sigma_deg": 10.0,  # and beyond it the prior falls off with this scale
@@ -59,6 +62,8 @@ class RotatingDoor(Kind):
             fit.reason = f"it turns only {swept:.1f}°"
         elif swept > PRIORS["max_swept_deg"]:
             fit.reason = f"it turns {swept:.0f}°; a door stops before 200°"
+        if fit.reason is None:
+            fit.reason = _motion_reason(track, fit)
         off_plane = abs(fit.params.get("hinge_approach_deg", 90.0) - 90.0)
         if (
             fit.reason is None
@@ -119,3 +124,32 @@ class RotatingDoor(Kind):
             approach=np.array([-1.0, 0.0, 0.0]),
             params={"hinge_side": board.variant if board.variant in ("left", "right") else "left"},
         )
+
+
+def _motion_reason(track: Track, fit: KindFit) -> str | None:
+    """Why the direction of the motion is no door's (track frame), or None: the hand's net
+    motion is shorter than ``min_travel``; its chord or its main direction rises or falls more
+    than ``max_elevation_deg`` (a door's arc is level); or — the approach known — the arc
+    starts into the furniture (a door swings out towards the person: at the grasp the hand
+    moves tangentially away from the board) — when the approach is trusted that far
+    (:func:`~imfurn.plugin.scoring.direction_known`)."""
+    inl = fit.residuals < track.threshold
+    d = net_motion(track.positions, inl)
+    length = float(np.linalg.norm(d))
+    up = np.asarray(track.up, dtype=float)
+    if length < PRIORS["min_travel"]:
+        return f"the hand moves only {length * 1000:.0f} mm"
+    pts = track.positions[inl] if inl.sum() >= 3 else track.positions
+    axis = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][0]
+    sines = [abs(float(d @ up)) / length, abs(float(axis @ up))]  # the chord, the main axis
+    elevation = float(np.degrees(np.arcsin(min(1.0, max(sines)))))
+    if elevation > PRIORS["max_elevation_deg"]:
+        return f"the hand rises or falls {elevation:.0f}° over the arc; a door swings level"
+    if not direction_known(track):
+        return None
+    idx = np.flatnonzero(inl)
+    grasp = track.positions[int(idx[0]) if len(idx) else 0]
+    tangent = np.cross(fit.axis, grasp - fit.origin)
+    if float(tangent @ track.approach) > 0:
+        return "the arc starts into the furniture; a door swings out of it"
+    return None

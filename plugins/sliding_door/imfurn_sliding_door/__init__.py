@@ -50,7 +50,7 @@ class SlidingDoor(Kind):
         fit = horizontal_line(track)
         angle = fit.params.get("approach_angle_deg")
         cross = None if angle is None else 90.0 - angle
-        reason = level_line_reason(fit, PRIORS, "sliding door", "sliding doors")
+        reason = level_line_reason(fit, PRIORS, "sliding door", "sliding doors", track.threshold)
         if reason is not None:
             fit.reason = reason
         elif (
