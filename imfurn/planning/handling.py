@@ -22,6 +22,7 @@ from imfurn.planning.clearance import Footprints, platform_clearance
 from imfurn.planning.config import HandlingConfig, RepulsionConfig
 from imfurn.planning.manipulability import Manipulability
 from imfurn.planning.maps import Map2D
+from imfurn.planning.task import planar_hand
 from imfurn.robot import Base, MobileManipulator
 from imfurn.robot.kinematics import HandKinematics
 
@@ -400,7 +401,11 @@ def repulsion(
 def carried_bases(q: Config, targets: Poses) -> FloatArray:
     """Base poses ``(N, 3)`` (world x, y, heading) that keep the base at ``q`` in its pose
     relative to the hand as the hand goes through ``targets`` ``(N, 4, 4)`` (world,
-    ``targets[0]`` the hand's pose at ``q``); headings continuous."""
+    ``targets[0]`` the hand's pose at ``q``); headings continuous.  The base is carried with
+    the hand's motion over the floor (:func:`~imfurn.planning.task.planar_hand`): a hand that
+    pitches with a board about a horizontal hinge would otherwise swing the base into the
+    furniture."""
+    targets = planar_hand(targets)
     T_hand0_world = np.linalg.inv(targets[0])
     T_hand_base = T_hand0_world @ planar_pose(float(q[0]), float(q[1]), float(q[2]))
     T_world_base = targets @ T_hand_base

@@ -20,7 +20,7 @@ from imfurn.planning.config import InitialPoseConfig
 from imfurn.planning.manipulability import Manipulability
 from imfurn.planning.maps import Map2D
 from imfurn.planning.reach import ArmReach
-from imfurn.planning.task import TaskGeometry
+from imfurn.planning.task import TaskGeometry, planar_hand
 from imfurn.robot import MobileManipulator
 from imfurn.robot.kinematics import arm_reach
 
@@ -218,6 +218,7 @@ class InitialPose:
         for a nonholonomic base, the sideways slip ``(M,)`` (m) it cannot drive (summed
         lateral displacement in the base frame; zero for omni and fixed bases)."""
         B = np.asarray(bases, dtype=np.float64)
+        path = planar_hand(path)  # the hand's motion over the floor, as carried_bases has it
         M, L = len(B), len(path)
         T_world_hand0 = path[0]
         R_hand0_world = T_world_hand0[:3, :3].T

@@ -274,7 +274,10 @@ class Planner:
 
         if cfg.store:
             t = time.perf_counter()
-            stored = self._store.plan(task, run.poses[-1], openings[-1], obstacles, quads[-1])
+            # the base drives round what it can hit: the board's part below the base's links
+            # (a board swung up about a horizontal hinge may hang over it)
+            low = task.board_quads(openings[-1:], below=cfg.link_z_min)[0]
+            stored = self._store.plan(task, run.poses[-1], openings[-1], obstacles, low)
             timings["store"] = time.perf_counter() - t
             if stored.reason is not None:
                 raise _Failed("store", stored.reason)
@@ -374,13 +377,14 @@ class Planner:
 
     def _board_blocked(self, task: TaskGeometry, openings: FloatArray) -> str | None:
         """Why the board cannot move through the map's obstacles (None when it can): its
-        outer edge (corners and midpoint, world xy) must not enter an obstacle it was not in
-        when closed (the carcass around a closed board is fine)."""
+        outline (corners and edge midpoints, world xy: whichever edge swings out, about a
+        hinge of any direction) must not enter an obstacle it was not in when closed (the
+        carcass around a closed board is fine)."""
         if self.map.empty:
             return None
         T_wf = task.T_world_furniture
-        a, b = task.corners_f[0], task.corners_f[1]
-        edge = np.array([a, 0.5 * (a + b), b])
+        C = task.corners_f
+        edge = np.vstack([C, 0.5 * (C + np.roll(C, -1, axis=0))])
         sd0 = None
         for s in openings:
             T_world_board = T_wf @ task.D(float(s))

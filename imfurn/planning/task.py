@@ -22,10 +22,55 @@ from imfurn.models import IMModel
 from imfurn.planning.collision import Box
 from imfurn.plugin.registry import KindRegistry
 
-__all__ = ["TaskGeometry"]
+__all__ = ["TaskGeometry", "planar_hand"]
 
 #: the furniture frame's y axis: the hand's fingers close across the board
 _Y_F = np.array([0.0, 1.0, 0.0])
+#: how far (m) back from a place point the hand and the wrist reach along the approach
+_PLACE_REACH = 0.25
+
+
+def planar_hand(targets: Poses) -> Poses:
+    """Hand poses ``(N, 4, 4)`` (world) as a base can follow them over the floor: each hand's
+    position and the heading of its approach axis (of its x axis where the approach points
+    within about 6 degrees of straight down or up), with no tilt.  A hand that holds a board
+    turning about a horizontal hinge pitches with it: a base kept rigidly to the hand itself
+    would be swung into the furniture, one kept to these poses backs away as the hand does."""
+    T = np.asarray(targets, dtype=np.float64)
+    z, x = T[:, :3, 2], T[:, :3, 0]
+    ax = np.where((np.hypot(z[:, 0], z[:, 1]) > 0.1)[:, None], z, x)
+    head = np.arctan2(ax[:, 1], ax[:, 0])
+    out = np.tile(np.eye(4), (len(T), 1, 1))
+    out[:, 0, 0] = out[:, 1, 1] = np.cos(head)
+    out[:, 1, 0], out[:, 0, 1] = np.sin(head), -np.sin(head)
+    out[:, :3, 3] = T[:, :3, 3]
+    return out
+
+
+def _below(poly: FloatArray, z: float) -> FloatArray:
+    """The part of the planar polygon ``poly`` ``(k, 3)`` (world) at or below height ``z``:
+    its vertices there and its edges' crossings of that height."""
+    out = []
+    for p, q in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        if p[2] <= z:
+            out.append(p)
+        if (p[2] - z) * (q[2] - z) < 0.0:
+            out.append(p + (z - p[2]) / (q[2] - p[2]) * (q - p))
+    return np.array(out).reshape(-1, 3)
+
+
+def _segment_rect_distance(p: FloatArray, q: FloatArray, rect: FloatArray) -> float:
+    """Smallest distance (m) of the segment ``p``-``q`` (sampled every 2 cm) from the
+    rectangle with corners ``rect`` ``(4, 3)`` in order."""
+    n = max(2, int(math.ceil(float(np.linalg.norm(q - p)) / 0.02)) + 1)
+    pts = p + np.linspace(0.0, 1.0, n)[:, None] * (q - p)
+    u, v = rect[1] - rect[0], rect[3] - rect[0]
+    lu, lv = max(float(u @ u), 1e-12), max(float(v @ v), 1e-12)
+    rel = pts - rect[0]
+    a = np.clip(rel @ u / lu, 0.0, 1.0)
+    b = np.clip(rel @ v / lv, 0.0, 1.0)
+    nearest = rect[0] + a[:, None] * u + b[:, None] * v
+    return float(np.min(np.linalg.norm(pts - nearest, axis=1)))
 
 
 @dataclass
@@ -121,9 +166,10 @@ class TaskGeometry:
         T_world_furniture = self.T_world_furniture
         return np.array([T_world_furniture @ self.D(s) @ T_furniture_hand for s in openings])
 
-    def board_quads(self, openings: Sequence[float]) -> FloatArray:
-        """Footprints ``(N, 4, 2)`` of the board (world xy) at the given openings: the top
-        edge of the outer face and its copy ``thickness`` behind it.
+    def board_quads(self, openings: Sequence[float], below: float | None = None) -> FloatArray:
+        """Footprints ``(N, 4, 2)`` of the board (world xy) at the given openings: the board's
+        outline and its copy ``thickness`` behind it, seen from above (:meth:`footprint`); with
+        ``below`` (m above the floor), of its part below that height only.
 
         A board whose kind declares that it pulls a cavity out (``KindInfo.pulls_out_cavity``,
         a drawer front) pulls the furniture's interior with it: once out, its footprint reaches
@@ -137,16 +183,50 @@ class TaskGeometry:
         for i, s in enumerate(openings):
             D = self.D(s)
             T_world_board = T_wf @ D
-            R_wb, t_wb = T_world_board[:3, :3], T_world_board[:3, 3]
-            a = R_wb @ a0 + t_wb
-            b = R_wb @ b0 + t_wb
-            n = T_world_board[:2, 0] / max(float(np.linalg.norm(T_world_board[:2, 0])), 1e-12)
-            t = self.thickness * n
             if self._pulled_out(D):
+                R_wb, t_wb = T_world_board[:3, :3], T_world_board[:3, 3]
+                a, b = R_wb @ a0 + t_wb, R_wb @ b0 + t_wb
+                n = T_world_board[:2, 0] / max(float(np.linalg.norm(T_world_board[:2, 0])), 1e-12)
+                t = self.thickness * n
                 out[i] = [a[:2], b[:2], b00 - t, a00 - t]
             else:
-                out[i] = [a[:2], b[:2], b[:2] - t, a[:2] - t]
+                out[i] = self.footprint(T_world_board, below)
         return out
+
+    def footprint(self, T_world_board: Pose, below: float | None = None) -> FloatArray:
+        """The board's footprint ``(4, 2)`` (world xy) where ``T_world_board`` (the furniture
+        frame moved by ``D(s)``) puts it: the rectangle along its top edge that holds the outer
+        face's corners and their copies ``thickness`` behind, seen from above.  Whatever the
+        hinge's direction: a board turned about a vertical hinge stands on its top edge (a
+        thin strip), one turned about a horizontal hinge lies over the floor (up to its whole
+        face).  With ``below`` (m above the floor), of the part of the board below that height
+        (what a robot's base can hit); when none of it is, its edge that moved least (the
+        hinge's, at the carcass)."""
+        R, t = T_world_board[:3, :3], T_world_board[:3, 3]
+        face = self.corners_f @ R.T + t
+        pts = np.vstack([face, face - self.thickness * R[:, 0]])
+        if below is not None:
+            low = np.vstack([_below(face, below), _below(pts[4:], below)])
+            if len(low) == 0:  # all of it above: its edge that moved least (at the carcass)
+                mid = 0.5 * (self.corners_f + np.roll(self.corners_f, -1, axis=0))
+                T_wf = self.T_world_furniture
+                shut = mid @ T_wf[:3, :3].T + T_wf[:3, 3]
+                k = int(np.argmin(np.linalg.norm(mid @ R.T + t - shut, axis=1)))
+                low = np.array([face[k], face[(k + 1) % 4]])
+            pts = low
+        pts = pts[:, :2]
+        u = face[1, :2] - face[0, :2]
+        if float(np.linalg.norm(u)) < 1e-6:  # the top edge points up: along the side edge
+            u = face[3, :2] - face[0, :2]
+        if float(np.linalg.norm(u)) < 1e-6:
+            u = np.array([1.0, 0.0])
+        u = u / float(np.linalg.norm(u))
+        v = np.array([-u[1], u[0]])
+        a, b = pts @ u, pts @ v
+        lo_a, hi_a, lo_b, hi_b = float(a.min()), float(a.max()), float(b.min()), float(b.max())
+        return np.array(
+            [lo_a * u + lo_b * v, hi_a * u + lo_b * v, hi_a * u + hi_b * v, lo_a * u + hi_b * v]
+        )
 
     def body_polygon(self, depth: float) -> FloatArray:
         """The furniture body assumed behind the closed board: the board's footprint at
@@ -276,25 +356,39 @@ class TaskGeometry:
         return poses
 
     def _door_places(self, D: Pose, depth: float) -> list[tuple[FloatArray, Pose]]:
-        """A door open by ``D``: the point is ``depth`` behind the part of the closed board's
-        outline the open board no longer covers, centred across it, 12 cm above its lower edge
-        (the cavity's floor) or above its middle (a shelf), the hand pointing in (level, or
-        tilted 20 degrees down / up)."""
+        """A board swung open by ``D`` (about a hinge of any direction): the point is
+        ``depth`` behind the closed board's outline, centred across the part the open board no
+        longer covers, 12 cm above the outline's lower edge (the cavity's floor) or above the
+        uncovered part's middle (a shelf), below its top edge; the hand points in level, tilted
+        20 or 45 degrees down / up, or from the uncovered part's middle to the point (over a
+        board swung down, under one swung up), keeping only the hands whose last
+        :data:`_PLACE_REACH` clear the open board."""
         free = self._uncovered_outline(D)
         if len(free) < 6:
             return []
-        c = self.corners_f.mean(axis=0)
+        C = self.corners_f
+        c = C.mean(axis=0)
         centre = free.mean(axis=0)
-        z_lo = float(free[:, 2].min())
+        floor, top = float(C[:, 2].min()), float(C[:, 2].max())
+        gap = np.array([c[0], centre[1], centre[2]])
+        open_board = C @ D[:3, :3].T + D[:3, 3]
         poses: list[tuple[FloatArray, Pose]] = []
         # the object rests on the cavity's floor (just above the opening's lower edge) or
         # on a shelf at mid-height; the interior is not modelled, so these are guesses
-        for z in (z_lo + 0.12, float(centre[2]) + 0.12, z_lo + 0.2):
+        for z in (floor + 0.12, float(centre[2]) + 0.12, floor + 0.2):
+            if z > top - 0.04:
+                continue
             p_f = np.array([c[0] - depth, centre[1], z])
-            for tilt in (0.0, 20.0, -20.0):
-                a = math.radians(tilt)
-                z_h = np.array([-math.cos(a), 0.0, -math.sin(a)])
-                poses.append(self._hand_frame(self.T_world_furniture, p_f, z_h, _Y_F))
+            tilts = np.radians((0.0, 20.0, -20.0, 45.0, -45.0))
+            dirs = [np.array([-math.cos(a), 0.0, -math.sin(a)]) for a in tilts]
+            through = p_f - gap
+            if float(np.linalg.norm(through)) > 1e-6 and through[0] < -0.3 * np.linalg.norm(
+                through
+            ):
+                dirs.append(through / np.linalg.norm(through))
+            for z_h in dirs:
+                if _segment_rect_distance(p_f, p_f - _PLACE_REACH * z_h, open_board) > 0.03:
+                    poses.append(self._hand_frame(self.T_world_furniture, p_f, z_h, _Y_F))
         return poses
 
     def _uncovered_outline(self, D: Pose) -> Points3:

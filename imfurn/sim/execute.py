@@ -78,9 +78,13 @@ class ExecutionReport(BaseModel):
 
 
 def opening_required(joint_type: str, target: float) -> float:
-    """The opening the furniture must reach for a target: 95 % of a prismatic target; for a
-    revolute one 90 degrees when the target is at least that, else 95 % of it."""
-    if joint_type == "revolute" and target >= math.radians(90.0):
+    """The opening the furniture must reach for a ``target``: 95 % of it; but a board that
+    swings (``joint_type`` ``"revolute"``, which a kind declares exactly when its
+    ``KindInfo.moves`` is ``"swings"``; or that word itself) stands square to its opening at
+    90 degrees, clear of it whatever its hinge's direction, so 90 degrees is enough when the
+    target is at least that."""
+    swings = joint_type in ("revolute", "swings")
+    if swings and target >= math.radians(90.0):
         return math.radians(90.0)
     return 0.95 * target
 
@@ -149,11 +153,7 @@ def execute(
         reasons.append("an arm joint leaves its limits")
     streams = _streams(plan, Q, follow.openings, include_approach, include_store)
     tally = _CollisionCheck(world, robot, col, grasp.knob, contact_zone, link_margin).run(streams)
-    rep.min_base_clearance, rep.min_link_distance = tally.min_clearance, tally.min_link
-    rep.collisions, rep.first_collision = tally.collisions, tally.first
-    rep.store_collisions = tally.store_collisions
-    if tally.collisions:
-        reasons.append(f"{tally.collisions} poses collide (first: {tally.first})")
+    reasons += _tally_into(rep, tally)
     rep.reasons = reasons
     rep.n_poses = len(Q)
     rep.success = not reasons
@@ -277,6 +277,16 @@ class _CollisionTally:
     collisions: int = 0
     first: str | None = None
     store_collisions: int = 0
+
+
+def _tally_into(rep: ExecutionReport, tally: _CollisionTally) -> list[str]:
+    """Write the collision tally into ``rep``; the failure it is, in words (or none)."""
+    rep.min_base_clearance, rep.min_link_distance = tally.min_clearance, tally.min_link
+    rep.collisions, rep.first_collision = tally.collisions, tally.first
+    rep.store_collisions = tally.store_collisions
+    if tally.collisions:
+        return [f"{tally.collisions} poses collide (first: {tally.first})"]
+    return []
 
 
 @dataclass

@@ -143,8 +143,9 @@ def random_scene(
     the robot's arm can reach (``handle_heights``, default from the robot's shoulder height);
     the carcass around the board, its back against a wall; one obstacle near the furniture
     (a side wall 0.9-1.5 m beside the carcass or a box 1.2-1.8 m in front of it, off to a
-    side); the taught opening 60-100 % of the mechanism's range for prismatic kinds and 90-110
-    degrees for revolute ones (80-100 % of the range of one that stops short of 90 degrees);
+    side); the taught opening 60-100 % of the mechanism's range for a board that slides and
+    90-110 degrees for one that swings (``KindInfo.moves``; about a hinge of any direction),
+    80-100 % of the range of one that stops short of 90 degrees;
     the robot 1.3-2.5 m in front, anywhere it fits, facing anywhere.
     """
     from imfurn.sim.synthetic import random_board
@@ -186,7 +187,6 @@ def _random_spec(
     """The furniture round a random board (handle at a height in ``handle_heights``, a carcass
     frame, a random pose in the world) and the taught opening."""
     info = reg.kinds()[kind]
-    joint_type = info.joint_type
     q_max = float(reg.articulation_for_board(kind, board).q_range[1])
     thick = 0.02
     h2 = board.height / 2
@@ -195,8 +195,9 @@ def _random_spec(
     sliding = info.moves == "slides_across"
     moving_body = "drawer_box" if info.pulls_out_cavity else "board"
     top = zc + h2 + frame + float(rng.uniform(0.0, 0.25))
-    if joint_type == "revolute":
-        # 90-110 degrees; a mechanism that stops short of 90 degrees: 80-100 % of its range
+    if info.moves == "swings":
+        # about a hinge of any direction, 90-110 degrees (square to the opening and a little
+        # past it); a mechanism that stops short of 90 degrees: 80-100 % of its range
         hi = min(110.0, math.degrees(q_max))
         lo = 90.0 if hi >= 90.0 else 0.8 * hi
         q_taught = math.radians(float(rng.uniform(lo, hi)))

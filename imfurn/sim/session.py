@@ -209,7 +209,12 @@ def _spec_fields(
     handle: tuple[float, float],
     pulls_out: bool,
 ) -> dict[str, Any]:
-    """The FurnitureSpec fields of the random furniture but its pose and joint range."""
+    """The FurnitureSpec fields of the random furniture but its pose and joint range.
+
+    ``pulls_out`` is the kind's ``KindInfo.pulls_out_cavity``: a board that pulls a drawer box
+    out sits inset in the opening; any other sits proud of the carcass by its thickness (a
+    board sliding across must pass in front of it; a swinging one, about a hinge of any
+    direction at its outer face's edge, then turns clear of the carcass's frame)."""
     w, h = front.w, front.h
     hy, hz = handle
     hb = rng.uniform(0.45, 1.0) - hz  # the handle 0.45–1.0 m above the floor

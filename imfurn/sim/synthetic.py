@@ -65,7 +65,7 @@ def free_edge(registry: KindRegistry, kind: str, variant: str) -> tuple[int, flo
         kind, BoardGeometry(width=0.5, height=0.5, handle=(0.0, 0.0), variant=variant)
     )
     a, o = np.asarray(art.axis, dtype=float), np.asarray(art.origin, dtype=float)
-    if art.joint_type == "revolute":
+    if registry.kinds()[kind].moves == "swings":  # about a hinge of any direction
         # the board corner / edge mid-points farthest from the hinge axis
         cand = np.array([[0, 0.25, 0], [0, -0.25, 0], [0, 0, 0.25], [0, 0, -0.25]], dtype=float)
         rel = cand - o
@@ -129,7 +129,10 @@ def synthetic_track(
     grasp_board = np.array([rng.uniform(0.02, 0.04), board.handle[0], board.handle[1]])
     grasp = transform_points(T_world_board, grasp_board)
     approach = -T_world_board[:3, 0]
-    R_grasp = _hand_rotation(approach)
+    # the fingers close across the handle the kind declares: up the board across a horizontal
+    # bar, along its width across a vertical bar or round a knob (as model_for_furniture)
+    horizontal_bar = reg.kinds()[kind].handle == "horizontal_bar"
+    R_grasp = _hand_rotation(approach, T_world_board[:3, 2 if horizontal_bar else 1])
     q_max = art_board.q_range[1] * rng.uniform(0.45, 0.95)
     q = _opening_profile(q_max, art_board, rng, period)
     motions = [reg.board_motion(art_world, float(qi)) for qi in q]
@@ -260,11 +263,12 @@ def _grasp_radius(truth: Articulation, grasp: Vec3) -> float | None:
     return float(np.linalg.norm(rel - (rel @ truth.axis) * truth.axis))
 
 
-def _hand_rotation(approach: Vec3) -> FloatArray:
-    """A hand rotation whose z axis is ``approach`` and whose x axis is vertical (a vertical
-    grip on the handle)."""
+def _hand_rotation(approach: Vec3, closing: Vec3 | None = None) -> FloatArray:
+    """A hand rotation (world frame) whose z axis is ``approach`` and whose x axis (the
+    fingers' closing direction) is ``closing`` made perpendicular to it (default: vertical,
+    across a horizontal bar)."""
     z = approach / np.linalg.norm(approach)
-    x = np.array([0.0, 0.0, 1.0])
+    x = np.array([0.0, 0.0, 1.0]) if closing is None else np.asarray(closing, dtype=np.float64)
     x = x - (x @ z) * z
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])

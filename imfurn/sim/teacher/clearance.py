@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn._types import FloatArray, Points2
-from imfurn.geometry import transform_points
+from imfurn.geometry import convex_signed_distance, transform_points
 from imfurn.robot import MobileManipulator
 from imfurn.sim.furniture import Furniture
 
@@ -26,7 +26,9 @@ def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> float:
 class Clearance:
     """Signed clearance (m) of the base disc from the furniture's front at the furniture's
     joint coordinate ``q`` (settable): the distance of the base centre from the carcass front
-    edge and from the board's outer face, minus the footprint radius (negative: overlap)."""
+    edge and from the board's outer face seen from above (a board standing on its top edge,
+    or lying over the floor when it swung about a horizontal hinge), minus the footprint
+    radius (negative: overlap)."""
 
     def __init__(self, robot: MobileManipulator, furniture: Furniture) -> None:
         s = furniture.spec
@@ -53,6 +55,8 @@ class Clearance:
     def __call__(self, base: FloatArray, q: float | None = None) -> float:
         p = np.asarray(base[:2], dtype=np.float64)
         c = self._board(self.q if q is None else float(q))
-        d_board = min(_segment_distance(p, c[0], c[1]), _segment_distance(p, c[3], c[2]))
+        # the outer face's outline seen from above (either orientation; a board standing
+        # upright folds it onto its top edge, whose distance it then is)
+        d_board = float(convex_signed_distance(p[None], c[None])[0][0])
         d_carc = _segment_distance(p, self._carcass[0], self._carcass[1])
         return min(d_board, d_carc) - self._r
