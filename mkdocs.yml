@@ -9,6 +9,7 @@ nav:
   - Concepts: concepts.md
   - File formats: formats.md
   - Writing a kind plugin: plugin-guide.md
+  - Opening in closed loop: control.md
   - API reference: api.md
   - Architecture: architecture.md
   - Benchmarks: benchmarks.md

@@ -71,7 +71,7 @@ def test_demo_of_an_unknown_kind(tmp_path, capsys) -> None:
 def test_the_report_escapes_what_comes_from_plugins_and_files(tmp_path) -> None:
     import re
 
-    from imfurn.report.demo import DemoResult, _html, summary_table
+    from imfurn.report.demo import _COLUMNS, DemoResult, _html, summary_table
 
     hostile = "<script>alert('x')</script> | a | b\n| c | d | e | f | g | h |"
     r = DemoResult(kind="drawer", stage="<b>plan</b>", reason=hostile)
@@ -83,11 +83,11 @@ def test_the_report_escapes_what_comes_from_plugins_and_files(tmp_path) -> None:
     assert "<script>" not in page and "<b>plan</b>" not in page and "<i>robot" not in page
     assert "&lt;script&gt;" in page and "&lt;i&gt;robot&lt;/i&gt;" in page
     rows = re.findall(r"<tr>(.*?)</tr>", page, re.S)
-    assert len(rows) == 2 and rows[1].count("<td>") == 8  # the reason stays in one cell
+    assert len(rows) == 2 and rows[1].count("<td>") == len(_COLUMNS)  # the reason: one cell
     for src in re.findall(r"(?:src|href)='([^']*)'", page):
         assert "<" not in src and '"' not in src and " " not in src
-    table = summary_table([r]).splitlines()
-    assert len(table) == 3 and table[2].count(" | ") == 7
+    table = [line for line in summary_table([r]).splitlines() if line.startswith("|")]
+    assert len(table) == 3 and table[2].count(" | ") == len(_COLUMNS) - 1
 
 
 def test_the_teaching_figure_is_written_atomically(tmp_path) -> None:

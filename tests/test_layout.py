@@ -23,8 +23,9 @@ MAY_IMPORT: dict[str, set[str]] = {
     "model": {"model", "plugin", "perception"},
     "perception": {"perception", "plugin"},
     "planning": {"planning", "plugin"},
-    "sim": {"sim", "planning", "model", "perception", "plugin"},
-    "report": {"report", "sim", "planning", "model", "perception", "plugin", "store"},
+    "control": {"control", "planning", "plugin"},
+    "sim": {"sim", "control", "planning", "model", "perception", "plugin"},
+    "report": {"report", "sim", "control", "planning", "model", "perception", "plugin", "store"},
     "store": {"store"},
 }
 

@@ -4,6 +4,8 @@ Scan -> triangle patches (:mod:`.patches`); before image -> segments (:mod:`.seg
 quadrangles (:mod:`.quadrangles`); quadrangles cast onto the patches -> 3D rectangles in the
 teach frame (:mod:`.lifting`); selection by the taught motion in the after image, furniture
 frame (:mod:`.select`); the whole chain for a session (:func:`front_board`, :mod:`.board`).
+A stored board found again in a new image, the furniture's pose corrected
+(:func:`relocate_board`, :mod:`.relocate`).
 """
 
 from imfurn.perception.board import appearance_patch, front_board
@@ -15,6 +17,7 @@ from imfurn.perception.quadrangles import (
     quad_iou,
     quadrangles,
 )
+from imfurn.perception.relocate import Relocation, relocate_board
 from imfurn.perception.segments import merge_collinear, segments
 from imfurn.perception.select import EdgeField, Selection, edge_field, grasp_support, select_board
 
@@ -22,6 +25,7 @@ __all__ = [
     "EdgeField",
     "Lifted",
     "QuadrangleResult",
+    "Relocation",
     "Selection",
     "appearance_patch",
     "detect_quadrangles",
@@ -32,6 +36,7 @@ __all__ = [
     "merge_collinear",
     "quad_iou",
     "quadrangles",
+    "relocate_board",
     "scan_mesh",
     "segments",
     "select_board",

@@ -46,6 +46,9 @@ class DemoResult:
     planning_s: float | None = None  # the whole plan: initial pose, approach, opening, store
     opening_s: float | None = None  # of which the eq. (1) loop of the opening
     opened: float | None = None  # reached / taught opening
+    max_force: float | None = None  # N, the largest force through the grip while opening
+    grip_force: float | None = None  # N, the grip's limit
+    estimate_error: float | None = None  # the online estimate's final error (fit_error_unit)
     placed: bool = False  # a place pose inside the opening was planned
     store_touches: int = 0  # store-stream poses that touch the furniture (reported apart)
     files: dict[str, str] = field(default_factory=dict)
@@ -213,16 +216,27 @@ class _KindRun:
         return plan, scene
 
     def execute(self, plan: Any, scene: Any) -> None:
-        """The plan played in the simulated world; success as in the benchmarks: the execution
-        check of the approach and the opening."""
-        from imfurn.sim.execute import execute
+        """The plan opened in the simulated world by the closed loop (the hand under impedance
+        against the true mechanism, the articulation refit as it opens), with its figure;
+        success as in the benchmarks."""
+        from imfurn.report.execution import execution_figure
+        from imfurn.sim.closed_loop import run_opening
 
         res = self.res
         res.stage = "execute"
-        self.progress(f"{self.kind}: executing the plan in the simulated world")
-        rep = execute(plan, scene.furniture, self.robot, scene.world_map)
+        self.progress(f"{self.kind}: opening it in the simulated world (closed loop)")
+        run = run_opening(
+            plan, scene.model, scene.furniture, self.robot, scene.world_map, seed=self.seed
+        )
+        rep = run.report
         self._write("execution", "execution.json", rep.model_dump_json(indent=1) + "\n")
+        try:
+            res.files["execution_figure"] = str(execution_figure(run, self.dir / "execution.png"))
+        except ImfurnError as exc:
+            self.progress(f"{self.kind}: no execution figure ({exc})")
         res.opened = rep.reached_opening / rep.target_opening if rep.target_opening else None
+        res.max_force, res.grip_force = rep.max_force, rep.grip_force
+        res.estimate_error = rep.estimate_error
         res.placed = bool(plan.place_point is not None and plan.store)
         res.store_touches = int(rep.store_collisions)
         res.ok = bool(rep.success and plan.success)
@@ -239,27 +253,46 @@ _COLUMNS = (
     "candidates",
     "planning",
     "opened",
+    "grip force",
     "placed",
-    "success",
+    "result",
 )
+
+#: what each column measures, and its unit (printed under the table)
+COLUMN_NOTES = {
+    "fit error": "the IM-model's hinge (mm from the true hinge line, at the grasp's height) or "
+    "axis (deg) error against the simulator's truth, then the online estimate's at the end "
+    "of the opening",
+    "board size error": "largest error of the front board's width or height (mm)",
+    "candidates": "front-board candidates before and after the selection",
+    "planning": "time to plan the whole motion, of which the opening's eq. (1) loop",
+    "opened": "the opening reached in the simulated world, as a share of the taught one",
+    "grip force": "the largest force through the grip while opening, and the grip's limit (N)",
+    "placed": "a place pose inside the opening was planned (store poses that touch the "
+    "furniture are counted)",
+    "result": "ok, or failed: the stage and why",
+}
 
 
 def _cells(r: DemoResult) -> list[str]:
     """The summary row of one result, one plain-text cell per :data:`_COLUMNS`."""
     fe = "-" if r.fit_error is None else f"{r.fit_error:.2f} {r.fit_error_unit}"
+    if r.fit_error is not None and r.estimate_error is not None:
+        fe += f" → {r.estimate_error:.2f}"
     be = "-" if r.board_error_mm is None else f"{r.board_error_mm:.1f} mm"
     cand = "-" if r.candidates is None else f"{r.candidates[0]} → {r.candidates[1]}"
     pt = "-" if r.planning_s is None else f"{r.planning_s * 1000:.0f} ms"
     if r.opening_s is not None:
         pt += f" (opening {r.opening_s * 1000:.0f} ms)"
     op = "-" if r.opened is None else f"{100 * r.opened:.0f}%"
-    ok = "yes" if r.ok else f"no ({r.stage}: {r.reason})"
+    gf = "-" if r.max_force is None else f"{r.max_force:.1f} of {r.grip_force:.0f} N"
+    ok = "ok" if r.ok else f"failed: {r.stage}: {r.reason}"
     placed = (
         "no"
         if not r.placed
         else ("yes" if not r.store_touches else f"yes, {r.store_touches} poses touch")
     )
-    return [r.kind, fe, be, cand, pt, op, placed, ok]
+    return [r.kind, fe, be, cand, pt, op, gf, placed, ok]
 
 
 def _md_cell(text: str) -> str:
@@ -267,10 +300,13 @@ def _md_cell(text: str) -> str:
     return " ".join(text.split()).replace("|", "\\|")
 
 
-def _table(results: Sequence[DemoResult]) -> str:
+def _table(results: Sequence[DemoResult], notes: bool = True) -> str:
     rows = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
     for r in results:
         rows.append("| " + " | ".join(_md_cell(c) for c in _cells(r)) + " |")
+    if notes:
+        rows.append("")
+        rows += [f"- {k}: {v}" for k, v in COLUMN_NOTES.items()]
     return "\n".join(rows)
 
 
@@ -291,11 +327,16 @@ def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> st
     ]
     for r in results:
         parts.append("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in _cells(r)) + "</tr>")
-    parts.append("</table>")
+    parts.append("</table><ul>")
+    parts += [f"<li><b>{_e(k)}</b>: {_e(v)}</li>" for k, v in COLUMN_NOTES.items()]
+    parts.append("</ul>")
     captions = {
         "teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
         "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
         "plan_figure": "Plan: base path, furniture at several openings, clearance and C",
+        "execution_figure": "Opening (closed loop): the force through the grip and the "
+        "torque about it against the grip's limits, the commanded hand's distance from the "
+        "true path, and the joint: true, IM-model and online estimate",
     }
     for r in results:
         parts.append(f"<h2>{_e(r.kind)}</h2>")

@@ -8,6 +8,7 @@ docs/architecture.md.
 """
 
 from imfurn.robot.base import BASES, Base, DiffDrive, Fixed, Omni
+from imfurn.robot.compliance import Compliance
 from imfurn.robot.manipulator import MobileManipulator
 from imfurn.robot.spec import _PACKAGE_DIR as _PACKAGE_DIR  # the imfurn package's folder
 from imfurn.robot.spec import (
@@ -27,6 +28,7 @@ __all__ = [
     "BUNDLED_SPEC",
     "BASES",
     "Base",
+    "Compliance",
     "DiffDrive",
     "Fixed",
     "Omni",

@@ -35,6 +35,7 @@ from pydantic import (
 from imfurn._files import check_regular_file, loads_json
 from imfurn._types import Pose
 from imfurn.errors import FormatError, RobotError
+from imfurn.robot.compliance import Compliance
 
 __all__ = [
     "BUNDLED_SPEC",
@@ -135,6 +136,10 @@ class RobotSpec(BaseModel):
         default_factory=dict,
         description="Frames to add to the model, in order (e.g. a hand frame with the imfurn "
         "convention on a URDF whose tool frame differs).",
+    )
+    compliance: Compliance = Field(
+        default_factory=Compliance,
+        description="The hand's Cartesian impedance and the grip's limits (closed-loop opening).",
     )
 
     _base_dir: Path | None = PrivateAttr(default=None)

@@ -1,0 +1,148 @@
+"""Sense the handle again before the grasp: the camera at the pre-grasp pose relocates the board.
+
+In: a :class:`~imfurn.planning.Plan` (its approach and the grasp configuration), the IM-model,
+the simulated furniture (what the camera truly sees), the robot and a generator for the
+camera's noise.  Out: a :class:`Resensed` -- the corrected ``T_world_furniture`` (world frame)
+and the grasp configuration that puts the hand on the model's grasp there, or the plan's when
+the board was not found again (with the reason).  The relocation itself is
+:func:`imfurn.perception.relocate.relocate_board`; this module only takes the picture in the
+simulated world and moves the hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from imfurn._types import Config, FloatArray, Pose
+from imfurn.camera import CameraIntrinsics
+from imfurn.errors import ImfurnError
+from imfurn.geometry import invert
+from imfurn.models import IMModel
+from imfurn.perception.relocate import relocate_board
+from imfurn.planning.config import HandlingConfig
+from imfurn.planning.handling import whole_body_step
+from imfurn.planning.plan import Plan
+from imfurn.robot import MobileManipulator
+from imfurn.robot.kinematics import HandKinematics
+from imfurn.sim.furniture import Furniture
+from imfurn.sim.look import camera_view
+
+__all__ = ["Resensed", "pregrasp_configuration", "resense_grasp"]
+
+#: how far (m) before the grasp the hand is when the camera looks
+PREGRASP_DISTANCE = 0.25
+#: the share of the board the camera must see from there
+MIN_SEEN = 0.7
+
+
+@dataclass(frozen=True)
+class Resensed:
+    """The grasp after re-sensing (world frame): the furniture frame and the grasp
+    configuration to use, whether the board was found again (``ok``), why not, and how far the
+    model's grasp point moved (m)."""
+
+    T_world_furniture: Pose
+    q_grasp: Config
+    ok: bool
+    reason: str | None
+    shift: float
+
+
+def pregrasp_configuration(
+    plan: Plan,
+    robot: MobileManipulator,
+    q_grasp: Config,
+    model: IMModel,
+    intrinsics: CameraIntrinsics,
+) -> Config:
+    """Where to look from: the approach configuration nearest the grasp (and at least
+    :data:`PREGRASP_DISTANCE` before it) whose camera sees the grasp and :data:`MIN_SEEN` of
+    the board where the model and the plan's ``T_world_furniture`` put it; else the one that
+    sees most of it (nearer is sharper: the handle is a few pixels wide from afar)."""
+    g = robot.hand_pose(q_grasp)[:3, 3]
+    T_wf = np.asarray(plan.T_world_furniture, dtype=np.float64)
+    corners = model.board.corners
+    if corners is None or not plan.approach:
+        return np.asarray(plan.approach[0] if plan.approach else q_grasp, dtype=np.float64)
+    C = np.asarray(corners, dtype=np.float64)
+    a, b = np.meshgrid(np.linspace(0.05, 0.95, 7), np.linspace(0.05, 0.95, 7))
+    a, b = a.ravel()[:, None], b.ravel()[:, None]
+    grid = (1 - a) * (1 - b) * C[0] + a * (1 - b) * C[1] + a * b * C[2] + (1 - a) * b * C[3]
+    W = grid @ T_wf[:3, :3].T + T_wf[:3, 3]
+    best, best_seen = np.asarray(plan.approach[0], dtype=np.float64), -1.0
+    for q in reversed(plan.approach):
+        q = np.asarray(q, dtype=np.float64)
+        if float(np.linalg.norm(robot.hand_pose(q)[:3, 3] - g)) < PREGRASP_DISTANCE:
+            continue
+        T_wc = robot.camera_pose(q)
+        seen = _seen(W, T_wc, intrinsics)
+        if seen >= MIN_SEEN and _seen(g[None], T_wc, intrinsics) == 1.0:
+            return q
+        if seen > best_seen:
+            best, best_seen = q, seen
+    return best
+
+
+def _seen(C: FloatArray, T_world_camera: Pose, k: CameraIntrinsics, margin: float = 0.05) -> float:
+    """The share of the points ``C`` (world) in front of the camera and inside the image
+    (less a margin)."""
+    T_cw = invert(T_world_camera)
+    P = C @ T_cw[:3, :3].T + T_cw[:3, 3]
+    front = P[:, 2] > 0.2
+    z = np.where(front, P[:, 2], 1.0)
+    u, v = k.fx * P[:, 0] / z + k.cx, k.fy * P[:, 1] / z + k.cy
+    mu, mv = margin * k.width, margin * k.height
+    inside = front & (u > mu) & (u < k.width - mu) & (v > mv) & (v < k.height - mv)
+    return float(inside.mean())
+
+
+def _reach(robot: MobileManipulator, q: Config, T: Pose, iters: int = 40) -> Config | None:
+    """Arm steps of eq. (1) from ``q`` (base fixed) until the hand is on ``T`` (world), or
+    None when it does not get within 0.5 mm and 0.5 deg."""
+    h, kin, k = HandlingConfig(), HandKinematics(robot), robot.drive.nu
+    q = np.asarray(q, dtype=np.float64).copy()
+    for _ in range(iters):
+        R_, p_, J = kin.pose_jacobian(q)
+        e = np.concatenate([T[:3, 3] - p_, pin.log3(T[:3, :3] @ R_.T)])
+        if float(np.linalg.norm(e[:3])) < 5e-4 and float(np.linalg.norm(e[3:])) < 0.009:
+            return q
+        u = whole_body_step(
+            J[:, k:], e, None, q[3:], robot.lower, robot.upper, 0, h.damping, h.singular_eps
+        )
+        step = float(np.max(np.abs(u))) if u.size else 0.0
+        q[3:] += u * min(1.0, 0.1 / max(step, 1e-12))
+        np.clip(q[3:], robot.lower, robot.upper, out=q[3:])
+    return None
+
+
+def resense_grasp(
+    plan: Plan,
+    model: IMModel,
+    furniture: Furniture,
+    robot: MobileManipulator,
+    q_grasp: Config,
+    rng: np.random.Generator,
+) -> Resensed:
+    """Look at the board from the pre-grasp pose, relocate it and move the grasp with it."""
+    T_wf = np.asarray(plan.T_world_furniture, dtype=np.float64)
+    if robot.camera_frame is None:
+        return Resensed(T_wf, q_grasp, False, "the robot has no camera", 0.0)
+    try:
+        k = CameraIntrinsics()
+        q_look = pregrasp_configuration(plan, robot, q_grasp, model, k)
+        view = camera_view(robot, q_look, furniture, intrinsics=k, rng=rng)
+        rel = relocate_board(
+            model, view.image, view.intrinsics, view.T_world_camera, T_wf, depth=view.depth
+        )
+    except ImfurnError as exc:
+        return Resensed(T_wf, q_grasp, False, f"no relocation: {exc}", 0.0)
+    if not rel.ok:
+        return Resensed(T_wf, q_grasp, False, rel.reason, 0.0)
+    T_fh = np.asarray(model.grasp.T_furniture_hand, dtype=np.float64)
+    q = _reach(robot, q_grasp, rel.T_world_furniture @ T_fh)
+    if q is None:
+        return Resensed(T_wf, q_grasp, False, "the arm cannot reach the relocated grasp", 0.0)
+    return Resensed(rel.T_world_furniture, q, True, None, rel.translation)
