@@ -33,7 +33,7 @@ from imfurn.plugin.registry import KindRegistry
 from imfurn.robot import MobileManipulator
 from imfurn.robot.kinematics import HandKinematics
 
-__all__ = ["LoopSettings", "OpeningController", "Sensed", "StepResult"]
+__all__ = ["LoopSettings", "OpeningController", "Sensed", "StepResult", "arm_steps"]
 
 
 @dataclass(frozen=True)
@@ -151,7 +151,7 @@ class OpeningController:
         self.est = OnlineArticulation(
             self.art0.joint_type, self.sign * axis_w, origin_w, p0, self.cfg.spread
         )
-        self._check_conventions(p0)
+        self._check_conventions(p0, M[:3, :3] @ p0 + M[:3, 3])
         self.s_cmd, self.offset, self.rot_offset = 0.0, np.zeros(3), np.eye(3)
         self.best_s, self.best_t, self.t = 0.0, 0.0, 0.0
         self.art = self.art0
@@ -162,11 +162,10 @@ class OpeningController:
         a = axis / np.linalg.norm(axis)
         return float(np.linalg.norm(w - (w @ a) * a))
 
-    def _check_conventions(self, p0: Vec3) -> None:
-        """The plugin's ``D(s)`` and the estimate must mean the same ``s``: checked once."""
+    def _check_conventions(self, p0: Vec3, got: Vec3) -> None:
+        """The plugin's ``D(s)`` and the estimate must mean the same ``s``: checked once, with
+        ``got`` where the prior's ``D(ds0)`` takes the grasp point ``p0``."""
         assert self.est is not None
-        M = self._motion(self.art0, self.ds0)
-        got = M[:3, :3] @ p0 + M[:3, 3]
         if float(np.linalg.norm(got - self.est.point(self.ds0))) > 2e-3:
             raise PlanningError(
                 f"the {self.model.kind} plugin's board motion does not move the board about "
@@ -285,36 +284,56 @@ class OpeningController:
         command, or, when that does not get there (the plan passes a wrist singularity or
         turns a joint fast), from the plan's own arm posture at that opening."""
         ref = self._nominal(s_cmd)
-        q1, e1 = self._arm_steps(np.concatenate([ref[:3], q[3:]]), T, ref)
+        cfg = self.cfg
+        kw = {"steps": cfg.substeps, "max_joint_step": cfg.max_joint_step, "handling": self.hcfg}
+        kw["posture"] = (ref[3:], cfg.posture_gain)
+        q1, p1, r1 = arm_steps(self.robot, self.kin, np.concatenate([ref[:3], q[3:]]), T, **kw)
+        e1 = p1 + 0.1 * r1  # m, plus 0.1 m per rad
         if e1 < 1e-3:
             return q1
-        q2, e2 = self._arm_steps(ref.copy(), T, ref)
-        return q2 if e2 < e1 else q1
+        q2, p2, r2 = arm_steps(self.robot, self.kin, ref.copy(), T, **kw)
+        return q2 if p2 + 0.1 * r2 < e1 else q1
 
-    def _arm_steps(self, q: Config, T: Pose, ref: Config) -> tuple[Config, float]:
-        """Arm-only steps of eq. (1) from ``q`` towards ``T``; the arm's null space, where it
-        has one, pulled towards the plan's posture ``ref``.  Returns ``q`` and its hand error
-        (m, plus 0.1 m per rad)."""
-        r, h, cfg = self.robot, self.hcfg, self.cfg
-        k = r.drive.nu
-        err = math.inf
-        for it in range(cfg.substeps + 1):
-            R_, p_, J = self.kin.pose_jacobian(q)
-            e = np.empty(6)
-            e[:3] = T[:3, 3] - p_
-            e[3:] = pin.log3(T[:3, :3] @ R_.T)
-            err = float(np.linalg.norm(e[:3])) + 0.1 * float(np.linalg.norm(e[3:]))
-            if err < 1e-4 or it == cfg.substeps:
-                break
-            z = cfg.posture_gain * (ref[3:] - q[3:]) + limit_gradient(
-                q[3:], r.lower, r.upper, h.limit_buffer, h.limit_gain
-            )
-            u = whole_body_step(
-                J[:, k:], e, z, q[3:], r.lower, r.upper, 0, h.damping, h.singular_eps
-            )
-            step = float(np.max(np.abs(u))) if u.size else 0.0
-            if step > cfg.max_joint_step:
-                u = u * (cfg.max_joint_step / step)
-            q[3:] += u
-            np.clip(q[3:], r.lower, r.upper, out=q[3:])
-        return q, err
+
+def arm_steps(
+    robot: MobileManipulator,
+    kin: HandKinematics,
+    q: Config,
+    T: Pose,
+    *,
+    steps: int,
+    max_joint_step: float,
+    posture: tuple[FloatArray, float] | None = None,
+    tol: tuple[float, float] = (1e-4, 1e-3),
+    handling: HandlingConfig | None = None,
+) -> tuple[Config, float, float]:
+    """Steps of eq. (1) restricted to the arm (the base fixed) from ``q`` towards the hand
+    pose ``T`` (world), each joint step at most ``max_joint_step`` (rad), the arm's null space
+    (where it has one) pulled towards ``posture = (theta, gain)`` and away from the limits.
+    Stops within ``tol`` (m, rad).  Returns ``q`` and its position (m) and rotation (rad)
+    errors."""
+    r, h = robot, handling or _HANDLING
+    k = r.drive.nu
+    q = np.asarray(q, dtype=np.float64).copy()
+    ep = er = math.inf
+    for it in range(steps + 1):
+        R_, p_, J = kin.pose_jacobian(q)
+        e = np.empty(6)
+        e[:3] = T[:3, 3] - p_
+        e[3:] = pin.log3(T[:3, :3] @ R_.T)
+        ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if (ep < tol[0] and er < tol[1]) or it == steps:
+            break
+        z = limit_gradient(q[3:], r.lower, r.upper, h.limit_buffer, h.limit_gain)
+        if posture is not None:
+            z = z + posture[1] * (posture[0] - q[3:])
+        u = whole_body_step(J[:, k:], e, z, q[3:], r.lower, r.upper, 0, h.damping, h.singular_eps)
+        step = float(np.max(np.abs(u))) if u.size else 0.0
+        if step > max_joint_step:
+            u = u * (max_joint_step / step)
+        q[3:] += u
+        np.clip(q[3:], r.lower, r.upper, out=q[3:])
+    return q, ep, er
+
+
+_HANDLING = HandlingConfig()

@@ -21,6 +21,7 @@ the base truly goes where the commanded increments take it after wheel slip
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -38,8 +39,13 @@ from imfurn.planning.plan import Plan
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator
 from imfurn.robot.kinematics import HandKinematics
-from imfurn.sim.contact import ContactState, GripContact, Resistance, bar_axis_board
-from imfurn.sim.contact import draw_resistance as draw_resistance
+from imfurn.sim.contact import (
+    ContactState,
+    GripContact,
+    Resistance,
+    bar_axis_board,
+    draw_resistance,
+)
 from imfurn.sim.execute import (
     ExecutionReport,
     RobotCollisionModel,
@@ -378,8 +384,6 @@ class _Opening:
 
     def _closed(self, world: _World, q_grasp: Config, qs: list[Config], rep: OpeningReport) -> None:
         """The closed loop: sense, refit, step, until the controller stops."""
-        import time
-
         plan, robot = self.plan, self.robot
         ctrl = OpeningController(
             robot,

@@ -14,16 +14,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from imfurn._types import Config, FloatArray, Pose
 from imfurn.camera import CameraIntrinsics
+from imfurn.control.opening import arm_steps
 from imfurn.errors import ImfurnError
 from imfurn.geometry import invert
 from imfurn.models import IMModel
 from imfurn.perception.relocate import relocate_board
-from imfurn.planning.config import HandlingConfig
-from imfurn.planning.handling import whole_body_step
 from imfurn.planning.plan import Plan
 from imfurn.robot import MobileManipulator
 from imfurn.robot.kinematics import HandKinematics
@@ -99,23 +97,12 @@ def _seen(C: FloatArray, T_world_camera: Pose, k: CameraIntrinsics, margin: floa
     return float(inside.mean())
 
 
-def _reach(robot: MobileManipulator, q: Config, T: Pose, iters: int = 40) -> Config | None:
-    """Arm steps of eq. (1) from ``q`` (base fixed) until the hand is on ``T`` (world), or
-    None when it does not get within 0.5 mm and 0.5 deg."""
-    h, kin, k = HandlingConfig(), HandKinematics(robot), robot.drive.nu
-    q = np.asarray(q, dtype=np.float64).copy()
-    for _ in range(iters):
-        R_, p_, J = kin.pose_jacobian(q)
-        e = np.concatenate([T[:3, 3] - p_, pin.log3(T[:3, :3] @ R_.T)])
-        if float(np.linalg.norm(e[:3])) < 5e-4 and float(np.linalg.norm(e[3:])) < 0.009:
-            return q
-        u = whole_body_step(
-            J[:, k:], e, None, q[3:], robot.lower, robot.upper, 0, h.damping, h.singular_eps
-        )
-        step = float(np.max(np.abs(u))) if u.size else 0.0
-        q[3:] += u * min(1.0, 0.1 / max(step, 1e-12))
-        np.clip(q[3:], robot.lower, robot.upper, out=q[3:])
-    return None
+def _reach(robot: MobileManipulator, q: Config, T: Pose) -> Config | None:
+    """The arm moved (base fixed) until the hand is on ``T`` (world) within 0.5 mm and 0.5 deg,
+    or None when it does not get there."""
+    tol = (5e-4, 0.009)
+    q, ep, er = arm_steps(robot, HandKinematics(robot), q, T, steps=40, max_joint_step=0.1, tol=tol)
+    return q if ep < tol[0] and er < tol[1] else None
 
 
 def resense_grasp(
