@@ -10,6 +10,7 @@ nav:
   - File formats: formats.md
   - Writing a kind plugin: plugin-guide.md
   - Opening in closed loop: control.md
+  - The model store: store.md
   - API reference: api.md
   - Architecture: architecture.md
   - Benchmarks: benchmarks.md

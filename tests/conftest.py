@@ -60,3 +60,29 @@ def copy(bundle: Path, tmp_path: Path) -> Path:
     out = tmp_path / "copy"
     shutil.copytree(bundle, out)
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# the model store's back ends (tests/postgres_fixture.py)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """A PostgreSQL server for the store tests: ``IMFURN_TEST_POSTGRES``, else a throwaway
+    one started here; the test is skipped, with the reason, when there is neither."""
+    from .postgres_fixture import postgres_server
+
+    server, why = postgres_server()
+    if server is None:
+        pytest.skip(why)
+    yield server
+    server.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """The location of a new, empty model store on each back end."""
+    if request.param == "sqlite":
+        return str(tmp_path / "models.db")
+    return request.getfixturevalue("postgres").fresh_url()

@@ -1,4 +1,5 @@
-"""The model store under concurrent writers, and a writer killed in the middle of a put.
+"""The model store under concurrent writers, and a writer killed in the middle of a put, on
+both back ends (``store_url``: an SQLite file, a PostgreSQL server).
 
 Each writer is a separate process, forked from the test so that it need not import imfurn
 again; they start writing together (an event) to the same furniture ids and report each version
@@ -23,6 +24,8 @@ from imfurn.models import IMModel
 from imfurn.sim import simulate_session
 from imfurn.store import ModelStore
 
+from .postgres_fixture import raw_sql
+
 pytestmark = pytest.mark.skipif(
     not sys.platform.startswith("linux"), reason="forked writers and SIGKILL"
 )
@@ -36,9 +39,24 @@ def model() -> IMModel:
     return build_model(session)
 
 
-def _hang_at_commit(after: int, pipe: Connection) -> None:
+def _hang_at_commit(db: str, after: int, pipe: Connection) -> None:
     """Make the put after ``after`` ones say "holding" and block at its COMMIT (its row
     inserted, the write lock held) until the process is killed."""
+    if db.startswith("postgresql://"):
+        from imfurn.store import postgres
+
+        real_insert = postgres._Writer.insert
+        count = {"n": 0}
+
+        def insert(self, record) -> None:
+            real_insert(self, record)
+            if count["n"] == after:
+                pipe.send("holding")
+                time.sleep(3600)
+            count["n"] += 1
+
+        postgres._Writer.insert = insert
+        return
     real_connect = sqlite3.connect
     puts = {"n": 0}
 
@@ -63,7 +81,7 @@ def _writer(db: str, text: str, tag: str, n: int, hang: bool, go, pipe: Connecti
         model = IMModel.model_validate_json(text)
         store = ModelStore(db)
         if hang:
-            _hang_at_commit(n - 1, pipe)
+            _hang_at_commit(db, n - 1, pipe)
         pipe.send("ready")
         go.wait()
         for i in range(n):
@@ -107,6 +125,13 @@ class Writer:
             assert isinstance(said, tuple), said
             self.got.append(said)
 
+    def read_ready(self, most: int) -> None:
+        """Take up to ``most`` versions already reported, without waiting."""
+        while len(self.got) < most and self.pipe.poll():
+            said = self.pipe.recv()
+            assert isinstance(said, tuple), said
+            self.got.append(said)
+
     def finish(self, timeout: float = 300) -> list[tuple[str, int]]:
         """All the versions the writer was given, once it has ended well."""
         deadline = time.monotonic() + timeout
@@ -142,12 +167,10 @@ class Writer:
 
 def _check_store(db, expected_notes: set[str]) -> None:
     """Every version 1..N of each id once, the notes as expected, nothing else."""
-    con = sqlite3.connect(db)
-    try:
-        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        total = con.execute("SELECT COUNT(*) FROM models").fetchone()[0]
-    finally:
-        con.close()
+    db = str(db)
+    if not db.startswith("postgresql://"):
+        assert raw_sql(db, "PRAGMA integrity_check") == [("ok",)]
+    total = raw_sql(db, "SELECT COUNT(*) FROM models")[0][0]
     store = ModelStore(db, readonly=True)
     notes = []
     for fid in IDS:
@@ -174,20 +197,23 @@ def _write_at_once(db, model: IMModel, n_procs: int, n_puts: int) -> None:
     _check_store(db, {f"w{k}:{i}" for k in range(n_procs) for i in range(n_puts)})
 
 
-def test_four_writers_at_once_on_a_new_store(tmp_path, model) -> None:
+def test_four_writers_at_once_on_a_new_store(tmp_path, store_url, model) -> None:
     # the store does not exist yet: the writers also create it at the same time
-    _write_at_once(tmp_path / "new" / "models.db", model, 4, 25)
+    new = store_url if store_url.startswith("postgresql") else tmp_path / "new" / "models.db"
+    _write_at_once(new, model, 4, 25)
 
 
-def test_eight_writers_times_one_hundred_versions(tmp_path, model) -> None:
-    db = tmp_path / "models.db"
+def test_eight_writers_times_one_hundred_versions(store_url, model) -> None:
+    ModelStore(store_url)
+    _write_at_once(store_url, model, 8, 100)
+
+
+def test_a_writer_killed_holding_the_lock_leaves_nothing(store_url, model) -> None:
+    db = store_url
     ModelStore(db)
-    _write_at_once(db, model, 8, 100)
-
-
-def test_a_writer_killed_holding_the_lock_leaves_nothing(tmp_path, model) -> None:
-    db = tmp_path / "models.db"
-    ModelStore(db)
+    # SQLite's write lock holds the whole file; PostgreSQL's lock the victim's furniture only
+    # (hall/door), so the others may store their first version (kitchen/drawer) meanwhile
+    free = 1 if db.startswith("postgresql") else 0
     victim = Writer(db, model, "victim", 4, hang=True)
     others = [Writer(db, model, f"w{k}", 10) for k in range(2)]
     try:
@@ -199,7 +225,9 @@ def test_a_writer_killed_holding_the_lock_leaves_nothing(tmp_path, model) -> Non
         for w in others:
             w.go()
         time.sleep(0.5)
-        assert all(w.proc.is_alive() and not w.pipe.poll() for w in others)  # they wait
+        for w in others:  # they wait
+            w.read_ready(free)
+            assert w.proc.is_alive() and not w.pipe.poll() and len(w.got) <= free
         assert victim.kill() == [("kitchen/drawer", 1), ("hall/door", 1), ("kitchen/drawer", 2)]
         for w in others:
             assert len(w.finish(timeout=120)) == 10
@@ -212,8 +240,8 @@ def test_a_writer_killed_holding_the_lock_leaves_nothing(tmp_path, model) -> Non
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.013, 0.031, 0.1])
-def test_a_writer_killed_at_any_moment(tmp_path, model, delay) -> None:
-    db = tmp_path / "models.db"
+def test_a_writer_killed_at_any_moment(store_url, model, delay) -> None:
+    db = store_url
     ModelStore(db)
     victim = Writer(db, model, "victim", 100_000)
     other = Writer(db, model, "w", 20)

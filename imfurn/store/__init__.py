@@ -1,18 +1,23 @@
 """A database of IM-models, keyed by furniture id, with a version per re-teaching.
 
 The paper registers every taught piece of furniture in a database so that the robot can look it
-up again.  :class:`ModelStore` keeps them in SQLite (standard library): one row per version of a
-furniture's model, the model as its JSON.  Re-teaching a furniture adds a version; lookups give
-the latest unless a version is asked for.
+up again.  :class:`ModelStore` keeps one row per version of a furniture's model: the model as its
+JSON (which holds the front board and its appearance patch, ``board.appearance_png``), which
+robot taught it and when, a digest of the model and the version's identity across stores.
+Re-teaching a furniture adds a version; lookups give the latest unless a version is asked for.
 
-Safe under concurrent writers (threads or processes): the database runs in WAL mode, and a
-write takes SQLite's write lock (``BEGIN IMMEDIATE``) before it reads the next version number, so
-two writers never get the same one; a busy database is waited for (``timeout``) rather than
-failing.  A writer that dies mid-write leaves nothing behind: its version is rolled back.
+Back ends, chosen by the location, with the same API and guarantees:
 
-Reading (``get``, ``list``, ``history``) never writes: it opens the file read-only, so a store
-that is read-only for the user (a file or folder without write permission) can still be read,
-and ``ModelStore(path, readonly=True)`` neither creates a missing store nor changes the file.
+* an SQLite file (:mod:`imfurn.store.sqlite`, the embedded default): a path (``models.db``) or
+  an SQLite URL (``sqlite:///models.db``, ``sqlite:////abs/path/models.db``);
+* a PostgreSQL server (:mod:`imfurn.store.postgres`, ``pip install 'imfurn[postgres]'``) that
+  the robots of a fleet share: ``postgresql://user@host:port/dbname`` or any libpq URL.
+
+Versions are assigned inside one transaction per write, under a lock (SQLite's write lock, a
+PostgreSQL advisory lock on the furniture), so concurrent writers never share nor skip a
+number; a writer that dies mid-write leaves nothing behind.  The schema is versioned
+(:mod:`imfurn.store.schema`): an older store is upgraded when opened for writing, a newer one
+refused.  :func:`~imfurn.store.copy.copy_store` moves versions between stores.
 
 What is allowed:
 
@@ -20,29 +25,23 @@ What is allowed:
   text, not blank, without control characters or line breaks; anything else, ``/`` included,
   is allowed (``kitchen/drawer-1``).  Lookups accept any text id, so ids stored before these
   rules stay reachable.
-* a **note** is at most :data:`MAX_NOTE_LENGTH` characters on one line.
+* a **note** is at most :data:`MAX_NOTE_LENGTH` characters on one line; a **robot** one line of
+  1 to :data:`MAX_ID_LENGTH` characters; **taught_at** a datetime or ISO 8601 text.
 * a **version** is a whole number from 1 to :data:`MAX_VERSION` (SQLite's largest integer).
 
 Text given to the store must be valid Unicode: a string holding a byte that was not UTF-8 (a
 command-line argument in another encoding arrives as ``"\\udcff"``) is an
-:class:`~imfurn.errors.InputError` naming the field.  A file that is not a store, a corrupt one,
-or a row changed behind the store's back (a version that is not a number, a model that is not
-JSON or not a valid IM-model, a NULL) gives :class:`~imfurn.errors.StoreError` naming the store,
-the furniture and the version; :meth:`ModelStore.scan` lists the sound rows and describes the
-damaged ones (``list`` checks each latest row's columns, ``get`` also the model itself).
-
-Locations: a path (``models.db``) or an SQLite URL (``sqlite:///models.db``,
-``sqlite:////abs/path/models.db``).
+:class:`~imfurn.errors.InputError` naming the field.  A database that is not a store, a corrupt
+one, an unreachable server, or a row changed behind the store's back (a version that is not a
+number, a model that is not JSON, not a valid IM-model or not the one its digest names, a NULL)
+gives :class:`~imfurn.errors.StoreError` naming the store, the furniture and the version;
+:meth:`ModelStore.scan` lists the sound rows and describes the damaged ones (``list`` checks
+each latest row's columns, ``get`` also the model itself).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import sqlite3
-import stat
-from collections.abc import Iterator
-from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -52,6 +51,8 @@ from pydantic import ValidationError
 from imfurn._files import loads_json
 from imfurn.errors import FormatError, InputError, StoreError
 from imfurn.models import IMModel
+from imfurn.store import schema
+from imfurn.store.backend import Backend, Record
 from imfurn.store.checks import (  # noqa: F401 - re-exported
     MAX_ID_LENGTH,
     MAX_NOTE_LENGTH,
@@ -62,67 +63,69 @@ from imfurn.store.checks import (  # noqa: F401 - re-exported
     _decode,
     _lookup_id,
     _name,
-    _reason,
     _show,
     check_furniture_id,
+    check_robot,
+    check_taught_at,
     check_version,
     store_path,
 )
+from imfurn.store.copy import CopyReport, copy_store
 
 __all__ = [
     "MAX_ID_LENGTH",
     "MAX_NOTE_LENGTH",
     "MAX_VERSION",
+    "CopyReport",
     "ModelStore",
     "StoreEntry",
     "check_furniture_id",
     "check_version",
+    "copy_store",
     "store_path",
 ]
 
-_APP_ID = 0x494D4652  # "IMFR": PRAGMA application_id of an imfurn store
-_COLUMNS = ("furniture_id", "version", "kind", "created", "note", "model")
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS models (
-    furniture_id TEXT NOT NULL,
-    version      INTEGER NOT NULL,
-    kind         TEXT NOT NULL,
-    created      TEXT NOT NULL,
-    note         TEXT NOT NULL DEFAULT '',
-    model        TEXT NOT NULL,
-    PRIMARY KEY (furniture_id, version)
-)
-"""
-# the metadata of a row, and the type of its model (the model itself is read by get only)
-_ENTRY = "furniture_id, version, kind, created, note, typeof(model)"
-_INT = "typeof(version) = 'integer'"
 _MAX_SHOWN = 5  # damaged rows / known ids named in one message
 _MAX_TIMEOUT = 2_000_000  # seconds; SQLite keeps its busy timeout in int milliseconds
 
 
 @dataclass(frozen=True)
 class StoreEntry:
-    """One stored version: which furniture, which version, its kind, when and why."""
+    """One stored version: which furniture, which version, its kind, when and why; which
+    robot taught it and when (None: not known); ``digest`` (SHA-256 of the model's JSON) and
+    ``record_id`` (the version's identity in every store it is copied to; None for a read-only
+    store of schema 1)."""
 
     furniture_id: str
     version: int
     kind: str
     created: str
     note: str
+    robot: str | None = None
+    taught_at: str | None = None
+    digest: str | None = None
+    record_id: str | None = None
 
 
 class ModelStore:
-    """IM-models in an SQLite file (created on first use unless ``readonly``).
+    """IM-models in an SQLite file or on a PostgreSQL server (created on first use unless
+    ``readonly``).
 
     ``readonly=True``: the store must exist; it is only read, never created or changed
     (:meth:`put` and :meth:`delete` are refused).  ``timeout``: seconds a write waits for
-    another writer before it gives up with a StoreError.
+    another writer before it gives up with a StoreError (and, on PostgreSQL, how long to try
+    to connect).  ``path`` is the SQLite file (None on PostgreSQL); ``name`` the store as
+    messages name it (a PostgreSQL URL without its password).
     """
 
     def __init__(
         self, location: str | Path, *, timeout: float = 30.0, readonly: bool = False
     ) -> None:
-        self.path = store_path(location)
+        from imfurn.store import postgres
+
+        text = str(location)
+        is_pg = isinstance(location, str) and postgres.is_postgres_url(text)
+        self.path: Path | None = None if is_pg else store_path(location)
         try:
             self.timeout = float(timeout)
         except (TypeError, ValueError):
@@ -134,135 +137,53 @@ class ModelStore:
                 f"must be from 0 to {_MAX_TIMEOUT} seconds, got {timeout!r}", field="timeout"
             )
         self.readonly = bool(readonly)
-        # a URI, so that no character of the path is read as an SQLite URI parameter
-        try:
-            self._uri = Path(os.path.abspath(self.path)).as_uri()
-        except OSError as exc:  # the working folder was removed
-            raise StoreError(f"{self.path}: cannot open the store: {exc.strerror}") from exc
-        if self._check_file():
-            # an existing store is only read here, so that a read-only one can be opened
-            with self._connect() as con:
-                if self._check_schema(con):
-                    return
-            if readonly:
-                raise StoreError(f"{self.path}: an empty SQLite database, not a model store")
-        elif readonly:
-            raise StoreError(f"{self.path}: no model store here (the file does not exist)")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise StoreError(
-                f"{self.path}: cannot create the store's folder: {exc.strerror or exc}"
-            ) from exc
-        with self._connect(mode="rwc") as con:
-            # a new store: WAL first (it cannot change inside a transaction), then the table
-            # under the write lock, so that processes creating the store at once agree
-            con.execute("PRAGMA journal_mode=WAL")
-            with self._transaction(con):
-                if not self._check_schema(con):
-                    con.execute(f"PRAGMA application_id={_APP_ID}")
-                    con.execute(_SCHEMA)
-
-    # ------------------------------------------------------------------ the file
-
-    def _check_file(self) -> bool:
-        """Whether the store's file exists; StoreError if it is not a regular file."""
-        try:
-            st = os.stat(self.path)
-        except FileNotFoundError:
-            return False
-        except NotADirectoryError:
-            blocker = next(p for p in self.path.parents if p.exists() and not p.is_dir())
-            raise StoreError(
-                f"{self.path}: cannot be a store: {blocker} is a file, not a folder"
-            ) from None
-        except OSError as exc:
-            raise StoreError(f"{self.path}: cannot open the store: {exc.strerror or exc}") from exc
-        if stat.S_ISDIR(st.st_mode):
-            raise StoreError(f"{self.path}: is a folder, not a model store")
-        if not stat.S_ISREG(st.st_mode):
-            raise StoreError(f"{self.path}: not a regular file, not a model store")
-        return True
-
-    def _check_schema(self, con: sqlite3.Connection) -> bool:
-        """True if ``con`` holds a model store, False if it is empty; StoreError if it is some
-        other database or not one at all."""
-        try:
-            app = con.execute("PRAGMA application_id").fetchone()[0]
-            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
-            if not tables and app == 0:
-                return False
-            columns = tuple(r[1] for r in con.execute("PRAGMA table_info(models)"))
-        except sqlite3.Error as exc:
-            why = _reason(exc, self.timeout)
-            if str(exc) == why:  # no better explanation: most likely not a store at all
-                why = f"not a model store or corrupt ({why})"
-            raise StoreError(f"{self.path}: {why}") from exc
-        if app not in (0, _APP_ID) or columns != _COLUMNS:
-            raise StoreError(f"{self.path}: an SQLite database, but not a model store")
-        return True
-
-    def _open(self, mode: str) -> sqlite3.Connection:
-        try:
-            con = sqlite3.connect(
-                f"{self._uri}?mode={mode}", uri=True, timeout=self.timeout, isolation_level=None
+        if self.path is None:
+            self.backend: Backend = postgres.PostgresBackend(
+                text, timeout=self.timeout, readonly=self.readonly
             )
-        except sqlite3.Error as exc:
-            raise StoreError(f"{self.path}: {_reason(exc, self.timeout)}") from exc
-        con.text_factory = _decode
-        return con
+        else:
+            from imfurn.store.sqlite import SQLiteBackend
 
-    @contextmanager
-    def _connect(self, mode: str = "ro") -> Iterator[sqlite3.Connection]:
-        """A connection; ``mode`` "ro" to read, "rw" to write, "rwc" to create the file."""
-        con = self._open(mode)
-        try:
-            if mode == "ro":
-                con = self._readable(con)
-            yield con
-        except sqlite3.Error as exc:
-            raise StoreError(f"{self.path}: {_reason(exc, self.timeout)}") from exc
-        finally:
-            con.close()
+            self.backend = SQLiteBackend(self.path, timeout=self.timeout, readonly=self.readonly)
+        self.name = self.backend.name
 
-    def _readable(self, con: sqlite3.Connection) -> sqlite3.Connection:
-        """``con``, or, when the store's folder is read-only and no writer has a journal open
-        (so SQLite cannot make its shared-memory file), a connection that reads the file as
-        it is (``immutable``)."""
-        try:
-            con.execute("PRAGMA schema_version").fetchone()
-            return con
-        except sqlite3.OperationalError as exc:
-            name = getattr(exc, "sqlite_errorname", "")
-            wal = Path(f"{self.path}-wal")
-            if name not in ("SQLITE_READONLY_DIRECTORY", "SQLITE_CANTOPEN") or wal.exists():
-                raise
-        con.close()
-        return self._open("ro&immutable=1")
+    def close(self) -> None:
+        """Close the store's connection (PostgreSQL); it is opened again when needed."""
+        self.backend.close()
 
-    @contextmanager
-    def _transaction(self, con: sqlite3.Connection) -> Iterator[None]:
-        con.execute("BEGIN IMMEDIATE")  # the write lock first, waiting up to timeout
-        try:
-            yield
-            con.execute("COMMIT")
-        except BaseException:
-            if con.in_transaction:
-                with suppress(sqlite3.Error):
-                    con.execute("ROLLBACK")
-            raise
+    def __enter__(self) -> ModelStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _writable(self) -> None:
         if self.readonly:
-            raise StoreError(f"{self.path}: opened read-only; cannot change the store")
+            raise StoreError(f"{self.name}: opened read-only; cannot change the store")
+        if self.backend.layout < schema.CURRENT:
+            raise StoreError(
+                f"{self.name}: a store of schema version {self.backend.layout} that could not "
+                f"be upgraded to {schema.CURRENT} (no permission to write it?); it can be read "
+                "but not changed"
+            )
 
     # ------------------------------------------------------------------ writing
 
-    def put(self, furniture_id: str, model: IMModel, *, note: str = "") -> int:
+    def put(
+        self,
+        furniture_id: str,
+        model: IMModel,
+        *,
+        note: str = "",
+        robot: str | None = None,
+        taught_at: datetime | str | None = None,
+    ) -> int:
         """Store ``model`` as the next version of ``furniture_id``; returns that version.
 
         The id must pass :func:`check_furniture_id`; the note is at most
-        :data:`MAX_NOTE_LENGTH` characters on one line.
+        :data:`MAX_NOTE_LENGTH` characters on one line.  ``robot`` and ``taught_at`` say which
+        robot taught the model and when; by default they are read from the model's
+        ``provenance`` (``robot``: the taught robot's spec, ``taught_at``), else left unknown.
         """
         self._writable()
         furniture_id = check_furniture_id(furniture_id)
@@ -270,86 +191,61 @@ class ModelStore:
         if not isinstance(model, IMModel):
             raise InputError(f"expected an IMModel, got {type(model).__name__}", field="model")
         kind = _check_text(model.kind, "model.kind", MAX_ID_LENGTH)
+        robot, taught_at = _teaching(model, robot, taught_at)
         try:
             text = model.model_dump_json()
         except ValueError as exc:  # e.g. a string holding a byte that was not UTF-8
             raise InputError(f"cannot be stored as JSON: {exc}", field="model") from exc
         created = datetime.now(UTC).isoformat(timespec="milliseconds")
-        with self._connect("rw") as con, self._transaction(con):
-            # versions that are not whole numbers (a tampered row) are left out of the count
-            last = con.execute(
-                f"SELECT MAX(version) FROM models WHERE furniture_id = ? AND {_INT}",
-                (furniture_id,),
-            ).fetchone()[0]
-            version = max(int(last or 0), 0) + 1
+        digest, record_id = schema.digest(text) or "", schema.new_record_id()
+        with self.backend.write(furniture_id) as w:
+            version = w.last() + 1
             if version > MAX_VERSION:
                 raise StoreError(
-                    f"{self.path}: furniture {_name(furniture_id)} has reached "
+                    f"{self.name}: furniture {_name(furniture_id)} has reached "
                     f"the largest version number {MAX_VERSION}"
                 )
-            con.execute(
-                "INSERT INTO models VALUES (?, ?, ?, ?, ?, ?)",
-                (furniture_id, version, kind, created, note, text),
-            )
+            w.insert(
+                Record(furniture_id, version, kind, created, note, text, robot, taught_at,
+                       digest, record_id)
+            )  # fmt: skip
         return version
 
     def delete(self, furniture_id: str, version: int | None = None) -> int:
         """Remove one version, or every version when ``version`` is None; returns how many."""
         self._writable()
         furniture_id = _lookup_id(furniture_id)
-        with self._connect("rw") as con:
-            if version is None:
-                cur = con.execute("DELETE FROM models WHERE furniture_id = ?", (furniture_id,))
-            else:
-                cur = con.execute(
-                    "DELETE FROM models WHERE furniture_id = ? AND version = ?",
-                    (furniture_id, check_version(version)),
-                )
-            return int(cur.rowcount)
+        if version is not None:
+            version = check_version(version)
+        return self.backend.delete(furniture_id, version)
 
     # ------------------------------------------------------------------ reading
 
     def get(self, furniture_id: str, version: int | None = None) -> IMModel:
         """The model of ``furniture_id`` (its latest version unless ``version`` is given)."""
         furniture_id = _lookup_id(furniture_id)
-        if version is not None:
-            version = check_version(version)
-        with self._connect() as con:
-            if version is None:
-                row = con.execute(
-                    "SELECT version, kind, model FROM models WHERE furniture_id = ? "
-                    f"AND {_INT} ORDER BY version DESC LIMIT 1",
-                    (furniture_id,),
-                ).fetchone()
-                damaged = (
-                    row is None
-                    and con.execute(
-                        "SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1", (furniture_id,)
-                    ).fetchone()
+        if version is None:
+            row = self.backend.latest(furniture_id)
+            if row is None and self.backend.only_damaged(furniture_id):
+                raise StoreError(
+                    f"{self.name}: furniture {_name(furniture_id)} has only damaged "
+                    "versions (not whole numbers); see `imfurn store history`"
                 )
-            else:
-                row = con.execute(
-                    "SELECT version, kind, model FROM models WHERE furniture_id = ? "
-                    "AND version = ?",
-                    (furniture_id, version),
-                ).fetchone()
-                damaged = False
-        if damaged:
-            raise StoreError(
-                f"{self.path}: furniture {_name(furniture_id)} has only damaged "
-                "versions (not whole numbers); see `imfurn store history`"
-            )
+        else:
+            row = self.backend.version(furniture_id, check_version(version))
         if row is None:
             what = (
                 _name(furniture_id)
                 if version is None
                 else f"{_name(furniture_id)} version {version}"
             )
-            raise StoreError(f"{self.path}: no model of {what} (stored: {self._known()})")
+            raise StoreError(f"{self.name}: no model of {what} (stored: {self._known()})")
         return self._model(furniture_id, *row)
 
-    def _model(self, furniture_id: str, version: int, kind: object, text: object) -> IMModel:
-        where = f"{self.path}: the stored model of {_name(furniture_id)} version {version}"
+    def _model(
+        self, furniture_id: str, version: int, kind: object, text: object, digest: object
+    ) -> IMModel:
+        where = f"{self.name}: the stored model of {_name(furniture_id)} version {version}"
         if version < 1:
             raise StoreError(f"{where} is damaged: versions start at 1")
         if not isinstance(text, str):
@@ -374,27 +270,25 @@ class ModelStore:
                 f"{where} is damaged: its row says kind {_show(kind)}, "
                 f"the model {_show(model.kind)}"
             )
+        if digest is not None and digest != schema.digest(text):
+            raise StoreError(
+                f"{where} is damaged: the model is not the one its digest names "
+                "(changed behind the store's back)"
+            )
         return model
 
     def _known(self) -> str:
         """The ids of the store, for a message."""
-        with self._connect() as con:
-            ids = [
-                r[0]
-                for r in con.execute(
-                    "SELECT DISTINCT furniture_id FROM models ORDER BY furniture_id "
-                    f"LIMIT {_MAX_SHOWN + 1}"
-                )
-            ]
-            count = con.execute("SELECT COUNT(DISTINCT furniture_id) FROM models").fetchone()[0]
+        ids = self.backend.ids(_MAX_SHOWN + 1)
         if not ids:
             return "none"
+        count = self.backend.count()
         shown = ", ".join(_name(i) for i in ids[:_MAX_SHOWN])
         return shown + (f" and {count - _MAX_SHOWN} more" if count > _MAX_SHOWN else "")
 
     def _entry(self, row: tuple) -> StoreEntry | str:
         """The entry of a row, or what is wrong with it."""
-        fid, version, kind, created, note, model_type = row
+        fid, version, kind, created, note, model_type, robot, taught_at, digest, rid = row
         problems = [
             f"{name} is {_show(value)}, not text"
             for name, value in (
@@ -404,6 +298,11 @@ class ModelStore:
                 ("note", note),
             )
             if not isinstance(value, str)
+        ]
+        problems += [
+            f"{name} is {_show(value)}, not text"
+            for name, value in (("robot", robot), ("taught_at", taught_at), ("record_id", rid))
+            if value is not None and not isinstance(value, str)
         ]
         if isinstance(version, bool) or not isinstance(version, int) or version < 1:
             problems.append(f"version is {_show(version)}, not a whole number from 1")
@@ -415,7 +314,8 @@ class ModelStore:
             return f"furniture {_name(fid)} version {_show(version)} is damaged: " + "; ".join(
                 problems
             )
-        return StoreEntry(fid, version, kind, created, note)
+        digest = digest if isinstance(digest, str) else None
+        return StoreEntry(fid, version, kind, created, note, robot, taught_at, digest, rid)
 
     def _entries(self, rows: list[tuple]) -> tuple[list[StoreEntry], list[str]]:
         entries, damaged = [], []
@@ -429,7 +329,7 @@ class ModelStore:
         if damaged:
             more = len(damaged) - _MAX_SHOWN
             raise StoreError(
-                f"{self.path}: "
+                f"{self.name}: "
                 + "; ".join(damaged[:_MAX_SHOWN])
                 + (f"; and {more} more damaged rows" if more > 0 else "")
             )
@@ -439,24 +339,9 @@ class ModelStore:
         """What :meth:`list` (or, given an id, :meth:`history`) gives, without the damaged
         rows, and a description of each damaged row (changed behind the store's back), such
         as ``"furniture x version 'abc' is damaged: version is 'abc', not a whole number"``."""
-        with self._connect() as con:
-            if furniture_id is not None:
-                rows = con.execute(
-                    f"SELECT {_ENTRY} FROM models WHERE furniture_id = ? "
-                    f"ORDER BY NOT {_INT}, version",
-                    (_lookup_id(furniture_id),),
-                ).fetchall()
-                return self._entries(rows)
-            rows = con.execute(
-                f"SELECT {_ENTRY} FROM models AS m WHERE version = (SELECT MAX(version) "
-                f"FROM models WHERE furniture_id = m.furniture_id AND {_INT}) "
-                "ORDER BY furniture_id"
-            ).fetchall()
-            # rows whose version is no number at all cannot be ordered: named, not listed
-            rows += con.execute(
-                f"SELECT {_ENTRY} FROM models WHERE NOT {_INT} ORDER BY furniture_id"
-            ).fetchall()
-        return self._entries(rows)
+        if furniture_id is not None:
+            return self._entries(self.backend.history(_lookup_id(furniture_id)))
+        return self._entries(self.backend.latest_entries())
 
     def list(self) -> list[StoreEntry]:
         """The latest version of every furniture, by id; a damaged row is a StoreError
@@ -472,15 +357,22 @@ class ModelStore:
         """Whether any row of ``furniture_id`` is stored (damaged or not)."""
         if not isinstance(furniture_id, str) or _bad_char(furniture_id, controls=False):
             return False
-        with self._connect() as con:
-            return (
-                con.execute(
-                    "SELECT 1 FROM models WHERE furniture_id = ? LIMIT 1", (furniture_id,)
-                ).fetchone()
-                is not None
-            )
+        return self.backend.contains(furniture_id)
 
     def __len__(self) -> int:
         """How many furniture ids are stored."""
-        with self._connect() as con:
-            return int(con.execute("SELECT COUNT(DISTINCT furniture_id) FROM models").fetchone()[0])
+        return self.backend.count()
+
+
+def _teaching(model: IMModel, robot: object, taught_at: object) -> tuple[str | None, str | None]:
+    """Which robot taught ``model`` and when: the arguments, else the model's provenance."""
+    prov = model.provenance
+    if robot is None and prov.get("robot") is not None:
+        robot = check_robot(prov["robot"], "model.provenance.robot")
+    elif robot is not None:
+        robot = check_robot(robot)
+    if taught_at is None and prov.get("taught_at") is not None:
+        taught_at = check_taught_at(prov["taught_at"], "model.provenance.taught_at")
+    elif taught_at is not None:
+        taught_at = check_taught_at(taught_at)
+    return robot, taught_at  # type: ignore[return-value]

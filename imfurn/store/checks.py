@@ -1,11 +1,11 @@
-"""What the model store accepts: furniture ids, notes, versions and locations, checked before
-any SQL runs (see :mod:`imfurn.store` for the rules)."""
+"""What the model store accepts: furniture ids, notes, robots, teaching times, versions and
+locations, checked before any SQL runs (see :mod:`imfurn.store` for the rules)."""
 
 from __future__ import annotations
 
 import numbers
-import sqlite3
 import unicodedata
+from datetime import UTC, datetime
 from pathlib import Path
 
 from imfurn.errors import InputError
@@ -128,7 +128,8 @@ def store_path(location: str | Path) -> Path:
         scheme, _, rest = text.partition("://")
         if scheme != "sqlite":
             raise InputError(
-                f"unsupported store URL scheme {scheme!r} (use a path or sqlite:///path)",
+                f"unsupported store URL scheme {scheme!r} (use a path, sqlite:///path or "
+                "postgresql://user@host/dbname)",
                 source=text,
             )
         if not rest.startswith("/"):
@@ -139,19 +140,34 @@ def store_path(location: str | Path) -> Path:
     return Path(text)
 
 
-def _reason(exc: sqlite3.Error, timeout: float) -> str:
-    """What an SQLite error means for the user of a store."""
-    name = getattr(exc, "sqlite_errorname", "") or ""
-    if name.startswith("SQLITE_READONLY"):
-        return "the store is read-only (no permission to write the file or its folder)"
-    if name.startswith("SQLITE_BUSY") or name.startswith("SQLITE_LOCKED"):
-        return f"the store stayed busy (locked by another writer) for more than {timeout:g} s"
-    if name.startswith("SQLITE_NOTADB"):
-        return "not a model store or corrupt (not an SQLite database)"
-    if name.startswith("SQLITE_CORRUPT"):
-        return f"the store is corrupt ({exc})"
-    if name.startswith("SQLITE_FULL"):
-        return "the disk is full"
-    if name.startswith("SQLITE_CANTOPEN"):
-        return f"cannot open the store ({exc})"
-    return str(exc)
+def check_robot(robot: object, field: str = "robot") -> str:
+    """The name of the robot that taught a model: one line of 1 to :data:`MAX_ID_LENGTH`
+    characters, not blank."""
+    name = _check_text(robot, field, MAX_ID_LENGTH)
+    if not name.strip():
+        raise InputError("must be a non-empty string (not blank)", field=field)
+    return name
+
+
+def check_taught_at(when: object, field: str = "taught_at") -> str:
+    """When a model was taught, as ISO 8601 text in UTC with milliseconds; ``when`` is a
+    :class:`~datetime.datetime` or ISO 8601 text (without a UTC offset it is taken as UTC)."""
+    if isinstance(when, str):
+        _check_text(when, field, 64)
+        try:
+            when = datetime.fromisoformat(when)
+        except ValueError:
+            raise InputError(
+                f"expected an ISO 8601 time such as 2026-03-01T14:05:00+01:00, got {_show(when)}",
+                field=field,
+            ) from None
+    if not isinstance(when, datetime):
+        raise InputError(
+            f"must be a datetime or ISO 8601 text, got {type(when).__name__}", field=field
+        )
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=UTC)
+    try:
+        return when.astimezone(UTC).isoformat(timespec="milliseconds")
+    except (OverflowError, ValueError) as exc:  # a time past year 9999 once in UTC
+        raise InputError(f"cannot be a time in UTC: {exc}", field=field) from None
