@@ -8,6 +8,7 @@ nav:
   - Quickstart: quickstart.md
   - Concepts: concepts.md
   - File formats: formats.md
+  - Describing a robot: robots.md
   - Writing a kind plugin: plugin-guide.md
   - Opening in closed loop: control.md
   - API reference: api.md

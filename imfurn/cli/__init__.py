@@ -19,7 +19,7 @@ from imfurn.errors import ImfurnError
 __all__ = ["EXIT_BAD_INPUT", "EXIT_NO_KIND", "EXIT_OK", "build_parser", "main"]
 
 #: command modules, in the order their commands appear in ``imfurn --help``
-_MODULES = ("demo", "core", "session", "board", "plan", "store", "export")
+_MODULES = ("demo", "core", "session", "board", "plan", "store", "export", "robot")
 
 
 def build_parser() -> argparse.ArgumentParser:

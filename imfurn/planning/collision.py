@@ -74,8 +74,6 @@ class RobotCollisionModel:
             self.geom.removeGeometryObject(name)
         self.gdata = self.geom.createData()
         self.data = full.createData()
-        self.q_ref = np.asarray(robot.locked_configuration, dtype=np.float64).copy()
-        self.idx = np.array([full.joints[full.getJointId(n)].idx_q for n in robot.arm_joint_names])
         self.names = [o.name for o in self.geom.geometryObjects]
         self.links = [str(full.frames[o.parentFrame].name) for o in self.geom.geometryObjects]
         self.shapes = [o.geometry for o in self.geom.geometryObjects]
@@ -109,8 +107,7 @@ class RobotCollisionModel:
         """``T_world_geometry`` ``(K, 4, 4)`` of every collision shape at configuration ``q``."""
         arm = np.asarray(q[3:], dtype=np.float64)
         if self._last_arm is None or not np.array_equal(arm, self._last_arm):
-            qf = self.q_ref.copy()
-            qf[self.idx] = arm
+            qf = self.robot.full_configuration(arm)
             full = self.robot.full_model
             pin.forwardKinematics(full, self.data, qf)
             pin.updateGeometryPlacements(full, self.data, self.geom, self.gdata)

@@ -180,10 +180,8 @@ class Manipulability:
         self._sigma_pts = math.sqrt(n_e) * np.diag(sig)  # (9, 9), row i = point i
         self._G0 = error_twists(np.zeros(3), self._sigma_pts)  # (9, 6), hand at the origin
         self._samples = self.error.samples()
-        m = robot.model
-        idx = np.array([m.joints[m.getJointId(n)].idx_q for n in robot.arm_joint_names])
-        self._perm = None if np.array_equal(idx, np.arange(idx.size)) else idx
-        self._inv = np.argsort(idx)
+        self._perm = robot.arm_columns
+        self._to_model = robot._model_q  # theta -> pinocchio's q (a continuous joint: cos, sin)
         self._hid = robot.frame_id(robot.ee_frame)
         self.motions = trial_motions(robot.drive, self.trial_step)
         # the moved base frames of the trials (row k-1 for trial k): cos, sin, xy, turn
@@ -229,7 +227,7 @@ class Manipulability:
         """Arm Jacobian ``(6, n)`` and hand position ``(3,)`` in base axes, one pinocchio
         call (the same as :meth:`MobileManipulator.arm_jacobian` and ``hand_pose_base``)."""
         r = self.robot
-        thm = th if self._perm is None else th[self._inv]
+        thm = self._to_model(th)
         J = pin.computeFrameJacobian(r.model, r.data, thm, self._hid, _LWA)
         if self._perm is not None:
             J = J[:, self._perm]

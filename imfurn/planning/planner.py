@@ -11,6 +11,7 @@ modules: :mod:`~imfurn.planning.task`, :mod:`~imfurn.planning.initial_pose`,
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -21,6 +22,7 @@ from imfurn.errors import ImfurnError, InputError
 from imfurn.geometry import convex_signed_distance
 from imfurn.models import IMModel
 from imfurn.planning.approach import Approach, ApproachResult
+from imfurn.planning.arm_check import arm_collision
 from imfurn.planning.clearance import Footprints as _Footprints
 from imfurn.planning.clearance import arm_clearance, platform_clearance
 from imfurn.planning.collision import RobotCollisionModel
@@ -250,7 +252,7 @@ class Planner:
         cands = self._initial(task, q0, q_init, targets, obstacles, quads)
         timings["initial_pose"] = time.perf_counter() - t
 
-        run, chosen, tried = self._opening(cands, targets, openings, obstacles, quads)
+        run, chosen, tried = self._opening(cands, targets, openings, obstacles, quads, task)
         timings["opening"] = run.time
         timings["opening_per_step"] = run.time / max(1, cfg.n_steps)
         q_chosen = chosen.q
@@ -265,6 +267,11 @@ class Planner:
             parts.update(_approach_fields(app))
             if app.reason is not None:
                 raise _Failed("approach", app.reason)
+            hit = arm_collision(
+                self.collision_model, task, app.stream, [0.0] * len(app.stream), label="approach"
+            )
+            if hit is not None:
+                raise _Failed("approach", f"the arm runs into the furniture: {hit}")
             turns = float(app.stream[-1][2] - q_chosen[2])
             if abs(turns) > 1e-9:  # the same heading up to whole turns: keep phi continuous
                 q_chosen = q_chosen.copy()
@@ -326,17 +333,22 @@ class Planner:
         openings: FloatArray,
         obstacles: Map2D,
         quads: FloatArray,
+        task: TaskGeometry,
     ) -> tuple[HandlingRun, Candidate, int]:
         """Roll eq. (1) out from the best candidates in turn (``max_rollouts``); when every
         one loses the clearance or the handle, once more from the best few with the moving
         board repelling from farther and further ahead (``fallback_*``; costs C, so only
-        when the default balance fails).  The run kept, its candidate, rollouts tried."""
+        when the default balance fails).  A run whose arm enters the known furniture
+        (:func:`~imfurn.planning.arm_check.arm_collision`) has failed.  The run kept, its
+        candidate, rollouts tried."""
         cfg = self.config
         best: tuple[HandlingRun, Candidate] | None = None
         tried = 0
         for cand in cands[: cfg.max_rollouts]:
             tried += 1
-            run = self.handling.run(cand.q, targets, openings, obstacles, quads)
+            run = self._checked(
+                self.handling.run(cand.q, targets, openings, obstacles, quads), task
+            )
             if best is None or run.steps_done > best[0].steps_done or (run.ok and not best[0].ok):
                 best = (run, cand)
             if run.ok:
@@ -360,10 +372,19 @@ class Planner:
         )
         for cand in cands[: fb.rollouts]:
             tried += 1
-            run = cautious.run(cand.q, targets, openings, obstacles, quads)
+            run = self._checked(cautious.run(cand.q, targets, openings, obstacles, quads), task)
             if run.ok:
                 return run, cand, tried
         return best[0], best[1], tried
+
+    def _checked(self, run: HandlingRun, task: TaskGeometry) -> HandlingRun:
+        """``run``, failed when a link of the robot enters the known furniture."""
+        if not run.ok:
+            return run
+        hit = arm_collision(self.collision_model, task, run.poses, run.openings, label="opening")
+        if hit is None:
+            return run
+        return dataclasses.replace(run, ok=False, reason=f"the arm runs into the furniture: {hit}")
 
     # -- obstacles ---------------------------------------------------------------------------
 

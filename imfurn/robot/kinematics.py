@@ -36,17 +36,15 @@ class HandKinematics:
         self.robot = robot
         self.model, self.data = robot.model, robot.data
         self.hand_id = robot.frame_id(robot.ee_frame)
-        m = robot.model
-        idx = np.array([m.joints[m.getJointId(n)].idx_q for n in robot.arm_joint_names])
-        self.perm = None if np.array_equal(idx, np.arange(idx.size)) else idx
-        self.inv = np.argsort(idx)
+        self.perm = robot.arm_columns
+        self.to_model = robot._model_q  # theta -> pinocchio's q (continuous joints: cos, sin)
         self.drive = robot.drive
         self.nu = robot.nu
 
     def pose_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(R_world_hand (3, 3), p_world_hand (3,), J (6, nu))`` at ``q``; ``J`` as
         :meth:`MobileManipulator.whole_body_jacobian` (columns: base inputs, then joints)."""
-        th = q[3:] if self.perm is None else q[3:][self.inv]
+        th = self.to_model(q[3:])
         J_arm = pin.computeFrameJacobian(self.model, self.data, th, self.hand_id, _LWA)
         if self.perm is not None:
             J_arm = J_arm[:, self.perm]

@@ -6,6 +6,10 @@ phi)``, ``theta`` in the spec's ``arm_joints`` order).  Out: ``T_world_hand``,
 ``T_world_camera``, ``T_world_laser``, ``T_world_<link>`` (``T_base_*`` from arm angles alone),
 Jacobians of the hand twist ``(v, omega)`` in **world** axes (``arm_jacobian``: base axes) and
 damped least-squares IK.  Not thread-safe: one pinocchio ``Data`` per instance.
+
+``theta`` has one number per arm joint; a continuous joint's angle becomes pinocchio's
+``(cos, sin)`` only here, at the pinocchio boundary (:meth:`MobileManipulator.model_configuration`),
+so callers never see ``nq != nv``.
 """
 
 from __future__ import annotations
@@ -47,9 +51,15 @@ class MobileManipulator:
         """The URDF's model with every joint (nothing locked)."""
         self.locked_configuration: FloatArray = arm.locked_configuration
         """Configuration of ``full_model`` used for the locked joints (arm joints at 0)."""
-        # theta (spec order) <-> model q (tree order)
+        # theta (spec order) <-> model q (tree order); Jacobian columns by velocity index
         self._perm: np.ndarray | None = arm.perm
         self._inv: np.ndarray = arm.inv
+        self._index = arm.index
+        self._full_index = arm.full_index
+        self._q_neutral: FloatArray = pin.neutral(arm.model)
+        self._one_coordinate: bool = arm.index.one_coordinate
+        self.continuous: FloatArray = arm.index.continuous.copy()
+        """Mask (spec order) of the arm joints that are continuous (no limits in the URDF)."""
         self.lower: FloatArray = arm.lower
         """Arm joint lower limits (rad or m), spec order, after ``joint_limits`` overrides."""
         self.upper: FloatArray = arm.upper
@@ -120,8 +130,38 @@ class MobileManipulator:
         return theta
 
     def _model_q(self, theta: FloatArray) -> FloatArray:
-        """theta in spec order -> pinocchio configuration (tree order)."""
-        return theta if self._perm is None else theta[self._inv]
+        """theta in spec order -> pinocchio configuration of :attr:`model` (tree order; a
+        continuous joint as ``(cos, sin)``)."""
+        if self._one_coordinate:
+            return theta if self._perm is None else theta[self._inv]
+        return self._index.configuration(theta, self._q_neutral)
+
+    def model_configuration(self, theta: Any) -> FloatArray:
+        """pinocchio's configuration of :attr:`model` (``nq`` coordinates, tree order, a
+        continuous joint as ``(cos, sin)``) for arm angles ``theta`` (spec order)."""
+        return np.array(self._model_q(self._theta(theta)), dtype=np.float64)
+
+    def theta_from_model(self, q_model: Any) -> FloatArray:
+        """Arm angles (spec order) of a configuration of :attr:`model`; a continuous joint's
+        angle comes back in ``(-pi, pi]``."""
+        qm = np.asarray(q_model, dtype=np.float64)
+        if qm.shape != (self.model.nq,):
+            raise InputError(
+                f"expected a configuration of shape ({self.model.nq},), got {qm.shape}",
+                field="q_model",
+            )
+        return self._index.theta(qm, self._q_neutral)
+
+    def full_configuration(self, theta: Any) -> FloatArray:
+        """pinocchio's configuration of :attr:`full_model`: the arm at ``theta`` (spec order),
+        every other joint at :attr:`locked_configuration`."""
+        return self._full_index.configuration(self._theta(theta), self.locked_configuration)
+
+    @property
+    def arm_columns(self) -> np.ndarray | None:
+        """Column of each arm joint (spec order) in a pinocchio Jacobian of :attr:`model`,
+        None when the orders agree."""
+        return self._perm
 
     def neutral_arm(self) -> FloatArray:
         """The arm's rest posture ``theta`` (spec ``home``, else zeros clamped to the limits)."""

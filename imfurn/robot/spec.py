@@ -335,7 +335,9 @@ def resolve_urdf(urdf: str, base_dir: str | Path | None = None, *, source: str =
         if root is None:
             where = f"{source}: " if source else ""
             raise RobotError(
-                f"{where}field 'urdf': {urdf!r} needs example-robot-data, which is not installed"
+                f"{where}field 'urdf': {urdf!r} needs example-robot-data, which is not "
+                "installed: install imfurn with the 'robots' extra (pip install 'imfurn[robots]', "
+                "or pip install example-robot-data)"
             )
         return root / urdf[len(ERD_PREFIX) :]
     return _package_or_path(urdf, base_dir)
