@@ -35,6 +35,7 @@ import numpy as np
 from imfurn.errors import NoKindFits
 from imfurn.geometry import axis_angle_to, invert
 from imfurn.model.build import build_model
+from imfurn.model.uncertainty import _basis
 from imfurn.robot import MobileManipulator, RobotSpec
 from imfurn.sim import simulate_session
 from imfurn.sim.session import SimTruth
@@ -62,13 +63,32 @@ def hinge_offset(art_origin: np.ndarray, art_axis: np.ndarray, ref: np.ndarray) 
     return art_origin + (d @ art_axis) * art_axis - ref
 
 
+CHI2_95 = {2: 5.991, 3: 7.815}
+
+
+def _inside(err: np.ndarray, cov: np.ndarray) -> float:
+    """1.0 when ``err`` lies in the 95 % region of ``cov``."""
+    d2 = float(err @ np.linalg.solve(cov, err))
+    return float(d2 <= CHI2_95[len(err)])
+
+
 def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
+    """The figures of one session's model with the second scan's fix (keys as the columns)
+    and without it (the same keys prefixed ``raw_``)."""
     t0 = time.perf_counter()
     try:
         session, truth = simulate_session(kind, seed=seed, robot=robot)
     except Unreachable:
         return {"taught": 0.0}
     t_sim = time.perf_counter() - t0
+    bare = session.model_copy(update={"scan_after": None, "scan_after_points": None})
+    out = figures(kind, bare, truth, t_sim)
+    fixed = figures(kind, session, truth, t_sim)
+    fixed.update({f"raw_{k}": v for k, v in out.items()})
+    return fixed
+
+
+def figures(kind: str, session, truth: SimTruth, t_sim: float) -> dict[str, float]:
     t0 = time.perf_counter()
     try:
         model = build_model(session)
@@ -95,6 +115,14 @@ def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
     out["opened"] = truth.opening / truth.teach.requested_opening
     if model.kind != kind:
         return out
+    fix = model.provenance.get("odometry_fix", {})
+    if fix.get("status") != "no_second_scan":
+        out["fix_ok"] = float(fix.get("status") == "applied")
+        if fix.get("status") == "applied":
+            k = len(truth.teach.T_world_base) - 1
+            Tb = invert(truth.teach.T_world_odom) @ truth.teach.T_world_base[k]
+            true_err = np.arctan2(Tb[1, 0], Tb[0, 0]) - session.odometry()[k, 2]
+            out["fix_err"] = abs(fix["heading_deg"] - float(np.degrees(true_err)))
     art_w_true = truth.articulation_world
     art = model.articulation
     T_odom_f = model.T_teach_furniture
@@ -102,6 +130,12 @@ def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
     hs = tp["handle"][0]
     T_wf_true = true_furniture_frame(truth, hs)
     true_f = art_w_true.transformed(invert(T_wf_true), "furniture")
+    unc = model.uncertainty
+    R_fw = T_world_f[:3, :3].T  # world -> model furniture axes
+    g_true_f = R_fw @ (T_wf_true[:3, 3] - T_world_f[:3, 3])  # the model's grasp is at 0
+    out["grasp_w"] = float(np.linalg.norm(g_true_f)) * 1000
+    if unc is not None:
+        out["cal_grasp"] = _inside(g_true_f[:2], unc.grasp[:2, :2])
     lo, hi = art.q_range
     t_lo, t_hi = art_w_true.q_range
     scale = 1000.0 if art.joint_type == "prismatic" else float(np.degrees(1.0))
@@ -110,6 +144,11 @@ def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
         # the axis in the world through the start odometry, and relative to the board
         out["dir"] = float(np.degrees(axis_angle_to(T_world_f[:3, :3] @ art.axis, art_w_true.axis)))
         out["dir_f"] = float(np.degrees(axis_angle_to(art.axis, true_f.axis)))
+        if unc is not None and unc.axis is not None:
+            u, w = _basis(art.axis, art.up)
+            a_true = R_fw @ art_w_true.axis
+            a_true = a_true if a_true @ art.axis > 0 else -a_true
+            out["cal_axis"] = _inside(np.array([a_true @ u, a_true @ w]), unc.axis)
     else:
         grasp = np.zeros(3)
         out["hinge"] = float(
@@ -130,6 +169,12 @@ def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
             * 1000
         )
         out["radius"] = abs(float(art.radius) - float(true_f.radius)) * 1000
+        if unc is not None and unc.hinge is not None:
+            h_true_w = g_w + hinge_offset(art_w_true.origin, art_w_true.axis, g_w)
+            h_true = R_fw @ (h_true_w - T_world_f[:3, 3])
+            h_model = hinge_offset(art.origin, art.axis, np.zeros(3))
+            h_err = h_true - h_model
+            out["cal_hinge"] = _inside(unc.hinge_basis @ h_err, unc.hinge)
         out["dir"] = float(np.degrees(axis_angle_to(w_axis, art_w_true.axis)))
     return out
 
@@ -143,6 +188,19 @@ def fmt(x: float, spec: str = ".1f") -> str:
     return "-" if not np.isfinite(x) else format(x, spec)
 
 
+def tail(rows: list[dict[str, float]], key: str, spec: str = ".1f") -> str:
+    """``median / p95 / worst`` of ``key`` over the rows that have it."""
+    v = np.array([r[key] for r in rows if key in r])
+    if not len(v):
+        return "-"
+    return " / ".join(format(x, spec) for x in (np.median(v), np.percentile(v, 95), v.max()))
+
+
+def share(rows: list[dict[str, float]], key: str) -> str:
+    v = [r[key] for r in rows if key in r]
+    return f"{100 * np.mean(v):.0f}%" if v else "-"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="sessions per kind")
@@ -153,33 +211,52 @@ def main() -> None:
         MobileManipulator(RobotSpec.load(args.robot)) if args.robot else MobileManipulator.bundled()
     )
     print(f"robot {robot.name}, {args.n} sessions per kind, seed {args.seed}\n")
+    results = {}
+    for ki, kind in enumerate(KINDS):
+        rows = [one(kind, args.seed * 100003 + ki * 10007 + i, robot) for i in range(args.n)]
+        results[kind] = (len(rows), [r for r in rows if r["taught"]])
     head = (
-        "| kind | taught | kind ok | dir err ° (median / p95) | dir furn. ° | "
-        "hinge err mm (median / p95) | hinge world mm | radius err mm | range err | phases ±1 | "
-        "opened | sim s | "
-        "model ms |"
+        "| kind | taught | kind ok | phases ±1 | opened | range err | radius err mm | "
+        "dir furn. ° | hinge furn. mm | sim s | model ms (median / p95 / worst) |"
     )
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
-    for ki, kind in enumerate(KINDS):
-        rows = [one(kind, args.seed * 100003 + ki * 10007 + i, robot) for i in range(args.n)]
-        n_all = len(rows)
-        rows = [r for r in rows if r["taught"]]
-        ok = [r for r in rows if r["ok"]]
-        d = [r["dir"] for r in ok if "dir" in r]
-        h = [r["hinge"] for r in ok if "hinge" in r]
-        dir_s = f"{np.median(d):.2f} / {np.percentile(d, 95):.2f}" if d else "-"
-        hin_s = f"{np.median(h):.1f} / {np.percentile(h, 95):.1f}" if h else "-"
+    for kind, (n_all, rows) in results.items():
+        ok = [r for r in rows if r.get("ok")]
         unit = "mm" if kind != "rotating_door" else "°"
         print(
-            f"| {kind} | {100 * len(rows) / n_all:.0f}% | {100 * len(ok) / len(rows):.0f}% | "
-            f"{dir_s} | {fmt(median(ok, 'dir_f'), '.2f')} | {hin_s} | "
-            f"{fmt(median(ok, 'hinge_w'))} | {fmt(median(ok, 'radius'))} | "
-            f"{median(ok, 'range'):.1f} {unit} | "
-            f"{100 * np.mean([r['phases'] for r in rows]):.0f}% | "
-            f"{100 * median(rows, 'opened'):.0f}% | {median(rows, 'sim'):.2f} | "
-            f"{1000 * median(rows, 'model'):.0f} |"
+            f"| {kind} | {100 * len(rows) / n_all:.0f}% | {share(rows, 'ok')} | "
+            f"{share(rows, 'phases')} | {100 * median(rows, 'opened'):.0f}% | "
+            f"{fmt(median(ok, 'range'))} {unit} | {fmt(median(ok, 'radius'))} | "
+            f"{fmt(median(ok, 'dir_f'), '.2f')} | {fmt(median(ok, 'hinge'))} | "
+            f"{median(rows, 'sim'):.2f} | {tail(rows, 'model', '.3f')} |"
         )
+    print("\nWhat the robot uses to open, in the world (median / p95 / worst), without and with")
+    print("the second scan's heading fix; calibration = share of sessions whose truth lies in")
+    print("the model's 95 % region (axis or hinge; grasp: horizontal position).\n")
+    head = (
+        "| kind | odometry | dir err ° | hinge world mm | grasp world mm | "
+        "in 95 % (axis / hinge) | in 95 % (grasp) | fix used | fix err ° |"
+    )
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for kind, (_, rows) in results.items():
+        for label, pre in (("as recorded", "raw_"), ("fixed by 2nd scan", "")):
+            ok = [
+                {k[len(pre) :]: v for k, v in r.items() if k.startswith(pre) or not pre}
+                for r in rows
+            ]
+            if not pre:
+                ok = [{k: v for k, v in r.items() if not k.startswith("raw_")} for r in rows]
+            ok = [r for r in ok if r.get("ok")]
+            cal = "cal_axis" if kind != "rotating_door" else "cal_hinge"
+            dirs = tail(ok, "dir", ".2f") if kind != "rotating_door" else "-"
+            print(
+                f"| {kind} | {label} | {dirs} | "
+                f"{tail(ok, 'hinge_w')} | {tail(ok, 'grasp_w')} | {share(ok, cal)} | "
+                f"{share(ok, 'cal_grasp')} | {share(ok, 'fix_ok') if not pre else '-'} | "
+                f"{tail(ok, 'fix_err', '.3f') if not pre else '-'} |"
+            )
 
 
 if __name__ == "__main__":

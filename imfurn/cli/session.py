@@ -7,9 +7,12 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from imfurn._files import atomic_write_text, check_output_path
 from imfurn.cli._common import EXIT_NO_KIND, EXIT_OK, seed
 from imfurn.errors import NoKindFits
+from imfurn.models import IMModel
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -106,6 +109,30 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def uncertainty_lines(model: IMModel) -> list[str]:
+    """The model's 95 % half-widths and its odometry fix, as ``imfurn model`` prints them."""
+    unc, out = model.uncertainty, []
+    fix = model.provenance.get("odometry_fix") or {}
+    if fix.get("status") == "applied":
+        out.append(f"odometry    heading corrected {fix['heading_deg']:+.2f}° by the second scan")
+    elif fix.get("status") == "kept_odometry":
+        out.append(f"odometry    as recorded: {fix.get('reason', '')}")
+    elif fix.get("status") == "no_second_scan":
+        out.append("odometry    as recorded (no second scan)")
+    if unc is None:
+        return out
+    k = 1.96  # the half-width of a 95 % interval per coordinate
+    if unc.axis is not None:
+        yaw, pitch = np.degrees(k * unc.sd("axis"))
+        out.append(f"95 %        axis ±{yaw:.2f}° (yaw), ±{pitch:.2f}° (pitch)")
+    if unc.hinge is not None:
+        a, b = 1000 * k * unc.sd("hinge")
+        out.append(f"95 %        hinge ±{a:.1f} mm, ±{b:.1f} mm")
+    gx, gy, gz = 1000 * k * unc.sd("grasp")
+    out.append(f"95 %        grasp ±{gx:.1f} / ±{gy:.1f} / ±{gz:.1f} mm (x / y / z)")
+    return out
+
+
 def _model(args: argparse.Namespace) -> int:
     from imfurn.io.session import TeachSession
     from imfurn.model.build import build_model
@@ -140,6 +167,8 @@ def _model(args: argparse.Namespace) -> int:
     print("phases      " + ", ".join(f"{k} {a}..{b - 1}" for k, (a, b) in ph.items() if b > a))
     if model.board.width is not None:
         print(f"board       {model.board.width:.3f} x {model.board.height:.3f} m")
+    for line in uncertainty_lines(model):
+        print(line)
     print(f"wrote {out}")
     return EXIT_OK
 

@@ -138,12 +138,18 @@ class TeachSession(BaseModel):
         description="camera images by name; 'before' and 'after' are required"
     )
     scan: ScanRef = Field(description="the tilting-laser scan taken before teaching")
+    scan_after: ScanRef | None = Field(
+        None,
+        description="optional second scan after teaching (same laser, e.g. at the last "
+        "sample); registered to the first, it corrects the odometry's heading drift",
+    )
     kind: str | None = Field(None, description="furniture kind when known (e.g. 'drawer')")
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="free-form JSON (recorder name, site, operator...)"
     )
     images: SkipJsonSchema[dict[str, np.ndarray]] = Field(default_factory=dict, exclude=True)
     scan_points: SkipJsonSchema[np.ndarray | None] = Field(None, exclude=True)
+    scan_after_points: SkipJsonSchema[np.ndarray | None] = Field(None, exclude=True)
 
     _robot: MobileManipulator | None = PrivateAttr(default=None)
     _base_dir: Path | None = PrivateAttr(default=None)
@@ -199,6 +205,15 @@ class TeachSession(BaseModel):
                     "number >= 0 (m) or null"
                 )
         seen: set[str] = {self.scan.file}
+        if self.scan_after is not None:
+            if self.scan_after.file in seen:
+                raise ValueError(f"scan_after: file {self.scan_after.file!r} is the scan's file")
+            seen.add(self.scan_after.file)
+            if self.scan_after.sample >= n:
+                raise ValueError(
+                    f"scan_after.sample: sample {self.scan_after.sample} is out of range "
+                    f"(the log has {n} samples)"
+                )
         for cap in self.captures.values():
             if cap.file in seen:
                 raise ValueError(f"captures: file {cap.file!r} is used twice (captures, scan)")
@@ -232,11 +247,14 @@ class TeachSession(BaseModel):
                     f"images.{name}: {img.shape[1]}x{img.shape[0]} pixels but the camera "
                     f"intrinsics say {k.width}x{k.height}"
                 )
-        if self.scan_points is not None:
-            try:
-                self.scan_points = scan_points_array(self.scan_points)
-            except ValueError as exc:
-                raise ValueError(f"scan_points: {exc}") from None
+        for name in ("scan_points", "scan_after_points"):
+            if getattr(self, name) is not None:
+                try:
+                    setattr(self, name, scan_points_array(getattr(self, name)))
+                except ValueError as exc:
+                    raise ValueError(f"{name}: {exc}") from None
+        if self.scan_after_points is not None and self.scan_after is None:
+            raise ValueError("scan_after_points: points given but no scan_after reference")
         return self
 
     # ------------------------------------------------------------------ construction
@@ -256,14 +274,25 @@ class TeachSession(BaseModel):
         robot_spec: RobotSpec | None = None,
         kind: str | None = None,
         metadata: Mapping[str, Any] | None = None,
+        scan_after_points: np.ndarray | None = None,
+        scan_after_sample: int | None = None,
     ) -> TeachSession:
         """A session with the standard file names (``before.png``, ``after.png``,
-        ``scan.npy``); ``after_sample`` defaults to the last sample.  Raises
+        ``scan.npy`` and, with ``scan_after_points``, ``scan_after.npy``); ``after_sample`` and
+        ``scan_after_sample`` default to the last sample.  Raises
         :class:`~imfurn.errors.InputError` when the parts do not fit together."""
         try:
             P = scan_points_array(scan_points)
         except ValueError as exc:
             raise InputError(str(exc), source="TeachSession", field="scan_points") from exc
+        P2 = None
+        if scan_after_points is not None:
+            try:
+                P2 = scan_points_array(scan_after_points)
+            except ValueError as exc:
+                raise InputError(
+                    str(exc), source="TeachSession", field="scan_after_points"
+                ) from exc
         try:
             meta = dict(metadata or {})
         except (TypeError, ValueError) as exc:
@@ -284,10 +313,17 @@ class TeachSession(BaseModel):
                     ),
                 },
                 scan=ScanRef(file="scan.npy", sample=scan_sample),
+                scan_after=None
+                if P2 is None
+                else ScanRef(
+                    file="scan_after.npy",
+                    sample=n - 1 if scan_after_sample is None else scan_after_sample,
+                ),
                 kind=kind,
                 metadata=meta,
                 images={"before": before, "after": after},
                 scan_points=P,
+                scan_after_points=P2,
             )
         except ValidationError as exc:
             raise from_validation(exc, "TeachSession") from exc
@@ -355,30 +391,52 @@ class TeachSession(BaseModel):
         as recorded."""
         return np.hstack((self.odometry(), self.arm_angles()))
 
+    def with_odometry(self, odometry: np.ndarray) -> TeachSession:
+        """A copy whose log holds ``odometry`` (N, 3) instead of the recorded ``(x, y, phi)``
+        (e.g. corrected by the second scan); images, scans and robot are shared."""
+        odo = np.asarray(odometry, dtype=np.float64)
+        if odo.shape != (self.n_samples, 3) or not np.all(np.isfinite(odo)):
+            raise InputError(
+                f"expected {self.n_samples} finite (x, y, phi) rows, got shape {odo.shape}",
+                field="odometry",
+            )
+        samples = [
+            s.model_copy(update={"x": float(p[0]), "y": float(p[1]), "phi": float(p[2])})
+            for s, p in zip(self.log.samples, odo, strict=True)
+        ]
+        return self.model_copy(update={"log": self.log.model_copy(update={"samples": samples})})
+
     def capture_pose(self, name: str) -> np.ndarray:
         """``T_teach_camera`` (4x4) of capture ``name`` from the recorded sample."""
         q = self.configurations()[self.captures[name].sample]
         return self.manipulator().camera_pose(q)
 
-    def scan_pose(self) -> np.ndarray:
-        """``T_teach_laser`` (4x4): the frame of :attr:`scan_points` at the scan's sample (the
-        laser frame, or ``scan.frame``)."""
+    def scan_pose(self, which: str = "scan", odometry: np.ndarray | None = None) -> np.ndarray:
+        """``T_teach_laser`` (4x4): the frame of the scan's points at its sample (the laser
+        frame, or the scan's ``frame``); ``which`` is ``"scan"`` or ``"scan_after"``,
+        ``odometry`` (N, 3) replaces the recorded odometry."""
+        ref = self.scan if which == "scan" else self.scan_after
+        if ref is None:
+            raise InputError("the session holds no second scan", field=which)
         robot = self.manipulator()
-        q = self.configurations()[self.scan.sample]
-        frame = self.scan.frame or robot.laser_frame
+        odo = self.odometry() if odometry is None else odometry
+        q = np.concatenate((odo[ref.sample], self.arm_angles()[ref.sample]))
+        frame = ref.frame or robot.laser_frame
         if frame is None:
             raise FormatError(
-                "the robot spec names no laser_frame; set scan.frame", field="scan.frame"
+                f"the robot spec names no laser_frame; set {which}.frame", field=f"{which}.frame"
             )
         return robot.frame_pose(q, frame)
 
-    def scan_points_odom(self) -> np.ndarray:
-        """(M, 3) valid scan points in the teach frame."""
-        if self.scan_points is None:
-            raise InputError("the session holds no scan points", field="scan_points")
-        P = self.scan_points.reshape(-1, 3)
+    def scan_points_odom(self, which: str = "scan") -> np.ndarray:
+        """(M, 3) valid points of the scan ``which`` (``"scan"`` or ``"scan_after"``) in the
+        teach frame, through the recorded odometry at its sample."""
+        pts = self.scan_points if which == "scan" else self.scan_after_points
+        if pts is None:
+            raise InputError(f"the session holds no {which} points", field=f"{which}_points")
+        P = pts.reshape(-1, 3)
         P = P[np.all(np.isfinite(P), axis=1)]
-        T_teach_laser = self.scan_pose()
+        T_teach_laser = self.scan_pose(which)
         return P @ T_teach_laser[:3, :3].T + T_teach_laser[:3, 3]
 
     # ------------------------------------------------------------------ disk

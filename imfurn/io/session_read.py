@@ -65,18 +65,28 @@ def read_bundle(
     robot = _attach_robot(session, robot, src)
     check_joint_names(session, robot, src)
     check_joint_limits(session, robot, src)
-    if session.scan.frame is not None and not robot.model.existFrame(session.scan.frame):
-        raise FormatError(
-            f"frame {session.scan.frame!r} is not in robot {robot.name!r}",
-            source=src,
-            field="scan.frame",
-        )
+    scans = {"scan": session.scan, "scan_after": session.scan_after}
+    for name, ref in scans.items():
+        if ref is not None and ref.frame is not None and not robot.model.existFrame(ref.frame):
+            raise FormatError(
+                f"frame {ref.frame!r} is not in robot {robot.name!r}",
+                source=src,
+                field=f"{name}.frame",
+            )
     images = _read_captures(session, folder, src)
-    spath = folder / session.scan.file
-    if spath.suffix.lower() not in SCAN_SUFFIXES:
-        raise FormatError("the scan must be a .npy or .ply file", source=src, field="scan.file")
+    points = {}
+    for name, ref in scans.items():
+        if ref is None:
+            continue
+        spath = folder / ref.file
+        if spath.suffix.lower() not in SCAN_SUFFIXES:
+            raise FormatError(
+                "the scan must be a .npy or .ply file", source=src, field=f"{name}.file"
+            )
+        points[name] = _read_scan(spath, f"{name}.file")
     session.images = images
-    session.scan_points = _read_scan(spath)
+    session.scan_points = points["scan"]
+    session.scan_after_points = points.get("scan_after")
     return session
 
 
@@ -201,27 +211,29 @@ def _ply_vertices(path: Path) -> int:
     return vertices
 
 
-def _read_scan(path: Path) -> np.ndarray:
+def _read_scan(path: Path, field: str = _SCAN_FIELD) -> np.ndarray:
     """The scan points of ``path`` (``.ply`` or ``.npy``), their count checked from the header
-    before anything is read."""
+    before anything is read; errors name ``field``."""
     if path.suffix.lower() == ".ply":
-        return _read_ply_scan(path)
-    return _read_npy_scan(path)
+        return _read_ply_scan(path, field)
+    return _read_npy_scan(path, field)
 
 
-def _check_count(n: int, path: Path, shape: tuple[int, ...] | None = None) -> None:
+def _check_count(
+    n: int, path: Path, shape: tuple[int, ...] | None = None, field: str = _SCAN_FIELD
+) -> None:
     if n > MAX_SCAN_POINTS:
         what = f"{n} points" if shape is None else f"{n} points (shape {shape})"
         raise FormatError(
             f"the scan has {what}; at most {MAX_SCAN_POINTS} are read",
             source=str(path),
-            field=_SCAN_FIELD,
+            field=field,
         )
 
 
-def _read_ply_scan(path: Path) -> np.ndarray:
-    check_regular_file(path, "scan", field=_SCAN_FIELD, max_bytes=_MAX_PLY_BYTES)
-    _check_count(_ply_vertices(path), path)
+def _read_ply_scan(path: Path, field: str = _SCAN_FIELD) -> np.ndarray:
+    check_regular_file(path, "scan", field=field, max_bytes=_MAX_PLY_BYTES)
+    _check_count(_ply_vertices(path), path, field=field)
     try:
         import trimesh
 
@@ -229,13 +241,12 @@ def _read_ply_scan(path: Path) -> np.ndarray:
         P = np.asarray(geom.vertices, dtype=np.float64)
     except Exception as exc:  # trimesh raises many types for a broken file
         raise FormatError(
-            f"not a readable PLY point cloud: {exc}", source=str(path), field=_SCAN_FIELD
+            f"not a readable PLY point cloud: {exc}", source=str(path), field=field
         ) from exc
     return check_points(P, str(path))
 
 
-def _read_npy_scan(path: Path) -> np.ndarray:
-    field = _SCAN_FIELD
+def _read_npy_scan(path: Path, field: str = _SCAN_FIELD) -> np.ndarray:
     check_regular_file(path, "scan", field=field)
     shape, dtype = npy_header(path, field=field)
     if dtype.kind != "f":
@@ -246,7 +257,7 @@ def _read_npy_scan(path: Path) -> np.ndarray:
             source=str(path),
             field=field,
         )
-    _check_count(math.prod(shape[:-1]), path, shape)
+    _check_count(math.prod(shape[:-1]), path, shape, field)
     try:
         P = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:

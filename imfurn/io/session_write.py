@@ -170,8 +170,16 @@ def _write_files(session: TeachSession, text: str, tmp: Path, target: Path) -> N
             raise _bundle_error(target, f"cannot encode {cap.file}: {exc}") from exc
         if not ok:
             raise _bundle_error(target, f"cv2.imwrite failed for {cap.file}")
-    spath = tmp / session.scan.file
-    P = np.asarray(session.scan_points, dtype=np.float64)
+    _write_scan(tmp / session.scan.file, session.scan_points)
+    if session.scan_after is not None:
+        if session.scan_after_points is None:
+            raise InputError("no points for the second scan", field="scan_after_points")
+        _write_scan(tmp / session.scan_after.file, session.scan_after_points)
+
+
+def _write_scan(spath: Path, points: np.ndarray) -> None:
+    """Scan points to ``spath``: PLY (valid points only) or ``.npy`` (float32, as given)."""
+    P = np.asarray(points, dtype=np.float64)
     if spath.suffix.lower() == ".ply":
         import trimesh
 

@@ -19,7 +19,10 @@ from imfurn._types import Points3, Pose, Vec3
 from imfurn.errors import InputError, NoKindFits
 from imfurn.geometry import invert, make_pose, matrix_to_quat, unit, wrap_angle
 from imfurn.model.analysis import TrackAnalysis, analyse_track
-from imfurn.models import Grasp, HandTrajectory, IMModel
+from imfurn.model.drift import HeadingDrift
+from imfurn.model.registration import corrected_odometry
+from imfurn.model.uncertainty import model_uncertainty
+from imfurn.models import Grasp, HandTrajectory, IMModel, ModelUncertainty
 from imfurn.plugin.registry import KindRegistry, default_registry
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -82,6 +85,18 @@ def _closed_direction(analysis: TrackAnalysis, positions: Points3) -> Vec3 | Non
     return np.cos(phi) * ref + np.sin(phi) * ortho
 
 
+def _uncertainty(
+    analysis: TrackAnalysis, positions: Points3, drift: HeadingDrift, T_furniture_teach: Pose
+) -> ModelUncertainty:
+    """The chosen fit's covariances (furniture frame), from its own inliers."""
+    art = analysis.articulation
+    best = next((c for c in analysis.candidates if c.articulation is art), None)
+    inliers = None if best is None else best.inliers
+    return model_uncertainty(
+        art, positions, analysis.phases.handle, inliers, drift, T_furniture_teach
+    )
+
+
 def build_model(
     session: TeachSession,
     *,
@@ -94,6 +109,9 @@ def build_model(
     trajectory in the furniture frame, and (``board=True``) the front board found by
     :func:`imfurn.perception.front_board` from the two images and the scan."""
     reg = registry or default_registry()
+    drift, fix = corrected_odometry(session)
+    if fix.applied:  # everything below (hand, captures, board) through the corrected odometry
+        session = session.with_odometry(drift.odometry)
     traj = hand_trajectory(session)
     positions = traj.positions
     quats = matrix_to_quat(traj.poses[:, :3, :3])
@@ -130,10 +148,13 @@ def build_model(
             {"kind": c.kind, "score": c.score, "reason": c.reason} for c in analysis.candidates
         ],
         "robot": session.log.robot,
+        "odometry_fix": fix.provenance(),
     }
+    uncertainty = _uncertainty(analysis, positions, drift, T_furniture_teach)
     try:
         model = IMModel(
             kind=art.kind,
+            uncertainty=uncertainty,
             articulation=art,
             grasp=grasp,
             trajectory=instructed,

@@ -29,8 +29,10 @@ from imfurn.models.fields import (
 from imfurn.models.im_model import IMModel
 from imfurn.models.teaching import TeachLog, TeachSample
 from imfurn.models.trajectory import PHASES, Grasp, HandTrajectory, PhaseName, Phases
+from imfurn.models.uncertainty import ModelUncertainty
 
 __all__ = [
+    "ModelUncertainty",
     "MAX_APPEARANCE_CHARS",
     "MAX_PIXEL",
     "MAX_RADIUS",

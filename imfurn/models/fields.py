@@ -30,7 +30,7 @@ from imfurn._files import MAX_IMAGE_PIXELS
 from imfurn.geometry import rigid_problem
 from imfurn.limits import MAX_COORDINATE
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
 
 #: largest hinge radius (m) of a revolute articulation in an IM-model
 MAX_RADIUS = 100.0
@@ -200,3 +200,8 @@ Series = _array_type((None,), "sequence of numbers")
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True, frozen=False)
+
+
+Cov2 = _array_type((2, 2), "2x2 covariance matrix")
+Cov3 = _array_type((3, 3), "3x3 covariance matrix")
+Basis2 = _array_type((2, 3), "two unit directions (rows)")

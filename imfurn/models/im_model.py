@@ -29,6 +29,7 @@ from imfurn.models.fields import (
     check_kind_name,
 )
 from imfurn.models.trajectory import Grasp, HandTrajectory
+from imfurn.models.uncertainty import ModelUncertainty
 
 __all__ = ["IMModel"]
 
@@ -49,6 +50,9 @@ class IMModel(_Model):
     trajectory: HandTrajectory
     board: FrontBoardModel = Field(default_factory=FrontBoardModel)
     T_teach_furniture: Pose
+    uncertainty: ModelUncertainty | None = Field(
+        None, description="covariances of the articulation and grasp (schema 1.1; None before)"
+    )
     provenance: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("schema_version")

@@ -177,7 +177,8 @@ FLAT_NAMES: dict[str, tuple[str, str]] = {
 }
 #: the flat record's order (that of the single flat model of before the groups)
 _FLAT_ORDER = (
-    "n_steps c_mode error lam K w_m w_r m_rule null_space use_m use_r use_limits follow initial "
+    "n_steps c_mode error model_uncertainty lam K w_m w_r m_rule null_space use_m use_r "
+    "use_limits follow initial "
     "clearance_min influence influence_board lookahead r_margin r_max tol_pos tol_rot track_tol "
     "track_tol_rot max_subiter damping singular_eps limit_buffer limit_gain carry_gain "
     "carry_lateral_gain posture_gain max_step board_thickness body_depth "
@@ -203,6 +204,10 @@ class PlannerConfig(BaseModel):
     n_steps: int = Field(50, ge=1, le=MAX_STEPS, description="opening steps")
     c_mode: CMode = "fast"
     error: ErrorModel = Field(default_factory=ErrorModel)
+    model_uncertainty: bool = Field(
+        True,
+        description="widen P(x_h) by the IM-model's own covariance (imfurn.planning.model_error)",
+    )
     follow: Literal["model", "taught"] = "model"
     initial: Literal["manipulability", "front"] = "manipulability"
     clearance_min: float = Field(0.03, ge=0, description="required platform clearance")

@@ -174,12 +174,7 @@ class Manipulability:
         self.limit_zone = float(limit_zone)
         self.ik_iters = int(ik_iters)
         self.trial_step = (float(trial_step[0]), float(trial_step[1]))
-        sig = self.error.sigmas
-        n_e = sig.size
-        # symmetric sigma points +-sqrt(n) sigma_i e_i: |A G s| is even, so one side suffices
-        self._sigma_pts = math.sqrt(n_e) * np.diag(sig)  # (9, 9), row i = point i
-        self._G0 = error_twists(np.zeros(3), self._sigma_pts)  # (9, 6), hand at the origin
-        self._samples = self.error.samples()
+        self.set_error(self.error)
         self._perm = robot.arm_columns
         self._to_model = robot._model_q  # theta -> pinocchio's q (a continuous joint: cos, sin)
         self._hid = robot.frame_id(robot.ee_frame)
@@ -194,6 +189,15 @@ class Manipulability:
             T_base_newbases[:, :2, 3].copy(),
             np.arctan2(T_base_newbases[:, 1, 0], T_base_newbases[:, 0, 0]),
         )
+
+    def set_error(self, error: ErrorModel) -> None:
+        """Use ``error`` as ``P(x_h)`` from now on (e.g. widened by a model's uncertainty)."""
+        self.error = error
+        sig = error.sigmas
+        # symmetric sigma points +-sqrt(n) sigma_i e_i: |A G s| is even, so one side suffices
+        self._sigma_pts = math.sqrt(sig.size) * np.diag(sig)  # (9, 9), row i = point i
+        self._G0 = error_twists(np.zeros(3), self._sigma_pts)  # (9, 6), hand at the origin
+        self._samples = error.samples()
 
     # -- C of arm postures -------------------------------------------------------------------
 

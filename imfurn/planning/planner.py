@@ -41,6 +41,7 @@ from imfurn.planning.inputs import (
 )
 from imfurn.planning.manipulability import Manipulability
 from imfurn.planning.maps import Map2D
+from imfurn.planning.model_error import model_error
 from imfurn.planning.motions import unfold as _unfold
 from imfurn.planning.plan import Plan, Stage
 from imfurn.planning.reach import ArmReach
@@ -197,6 +198,9 @@ class Planner:
             q_init = as_q(q_init, r.nq, "q_init")
             check_start(task.T_world_furniture, q_init[:2], field="q_init")
         s_target = check_target_opening(model, target, field="target")
+        error = model_error(cfg.error, model) if cfg.model_uncertainty else cfg.error
+        for manip in {id(self.manip): self.manip, id(self._fast_manip): self._fast_manip}.values():
+            manip.set_error(error)
         obstacles = self._obstacles(task)
         header = {
             "robot": r.name,
@@ -207,7 +211,7 @@ class Planner:
             "T_world_furniture": task.T_world_furniture.tolist(),
             "target_opening": s_target,
             "q_start": q0.tolist(),
-            "config": cfg.flat(),
+            "config": {**cfg.flat(), "error_used": error.model_dump()},
         }
         parts: dict[str, Any] = {}
         timings: dict[str, float] = {}
@@ -400,21 +404,26 @@ class Planner:
         """Why the board cannot move through the map's obstacles (None when it can): its
         outline (corners and edge midpoints, world xy: whichever edge swings out, about a
         hinge of any direction) must not enter an obstacle it was not in when closed (the
-        carcass around a closed board is fine)."""
+        carcass around a closed board is fine) by more than 1 cm, or, within the taught range
+        (where the person moved the board, so it fits), by more than the model's own 95 %
+        uncertainty of where the outline is (:func:`_outline_doubt`)."""
         if self.map.empty:
             return None
         T_wf = task.T_world_furniture
         C = task.corners_f
         edge = np.vstack([C, 0.5 * (C + np.roll(C, -1, axis=0))])
+        lo, hi = sorted(task.model.articulation.q_range)
         sd0 = None
         for s in openings:
+            taught = lo - 1e-9 <= s <= hi + 1e-9
+            tol = 0.01 + (_outline_doubt(task.model, float(s), edge) if taught else 0.0)
             T_world_board = T_wf @ task.D(float(s))
             pts = (edge @ T_world_board[:3, :3].T + T_world_board[:3, 3])[:, :2]
             sd = self.map.signed_distance(pts)
             if sd0 is None:
                 sd0 = sd
                 continue
-            bad = (sd < -0.01) & (sd0 >= -0.01)
+            bad = (sd < -tol) & (sd0 >= -0.01)
             if bad.any():
                 return (
                     f"the board would run into an obstacle of the map at opening {s:.3f} "
@@ -499,6 +508,23 @@ def _handling_fields(run: HandlingRun, q_init: Config) -> dict[str, Any]:
         "best_trial": [int(v) for v in run.best],
         "reached_opening": float(run.openings[-1]) if len(run.openings) else 0.0,
     }
+
+
+def _outline_doubt(model: IMModel, s: float, edge: FloatArray) -> float:
+    """How far (m, 95 %) the board's outline ``edge`` (furniture frame) may be from where the
+    model puts it at opening ``s``, from the model's uncertainty (0 without one): a hinge's
+    error moves the swung outline by as much, an axis' turns it by the angle times the
+    travel."""
+    unc = model.uncertainty
+    if unc is None:
+        return 0.0
+    k = 2.0  # about a 95 % half-width per coordinate
+    if unc.hinge is not None:
+        return k * float(np.sqrt(np.linalg.eigvalsh(unc.hinge).max()))
+    if unc.axis is not None:
+        reach = abs(s) + float(np.linalg.norm(edge, axis=1).max())
+        return k * float(np.sqrt(np.linalg.eigvalsh(unc.axis).max())) * reach
+    return 0.0
 
 
 def _approach_fields(app: ApproachResult) -> dict[str, Any]:

@@ -164,6 +164,7 @@ class _KindRun:
         self._write("model", "model.json", model.model_dump_json(indent=1) + "\n")
         res.fitted_kind = model.kind
         res.fit_error, res.fit_error_unit = _fit_error(model, truth)
+        self._uncertainty(model, truth)
         board = model.board
         res.candidates = (board.n_candidates, board.n_kept)
         if board.width is not None and board.height is not None:
@@ -171,6 +172,18 @@ class _KindRun:
                 abs(board.width - truth.board.width), abs(board.height - truth.board.height)
             )
         return model
+
+    def _uncertainty(self, model: Any, truth: Any) -> None:
+        """The model's 95 % regions over the true articulation (furniture frame)."""
+        from imfurn.geometry import invert
+        from imfurn.report.uncertainty import uncertainty_figure
+
+        if model.kind != truth.kind:
+            return
+        T_world_f = truth.teach.T_world_odom @ model.T_teach_furniture
+        true_f = truth.articulation_world.transformed(invert(T_world_f), "furniture")
+        path = uncertainty_figure(model, self.dir / "uncertainty.png", true_f)
+        self.res.files["uncertainty"] = str(path)
 
     def export(self, model: Any, session: Any) -> None:
         """The board figure, the model store's new version and the URDF (a figure or a URDF
@@ -332,6 +345,8 @@ def _html(results: Sequence[DemoResult], out: Path, robot: str, seed: int) -> st
     parts.append("</ul>")
     captions = {
         "teaching": "Teaching session (Fig. 5): base path, hand phases, the two images",
+        "uncertainty": "How sure the IM-model is: its hinge or axis and grasp with their 95 % "
+        "regions, over the true ones (furniture frame, top view)",
         "board": "Front board (Fig. 10): candidates, predicted contours, the selection",
         "plan_figure": "Plan: base path, furniture at several openings, clearance and C",
         "execution_figure": "Opening (closed loop): the force through the grip and the "

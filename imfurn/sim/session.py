@@ -457,6 +457,7 @@ class _Captures:
     before: np.ndarray
     after: np.ndarray
     T_world_camera: dict[str, Pose]
+    scan_after: LaserScan
 
 
 def _capture(
@@ -485,8 +486,15 @@ def _capture(
     light_after = lighting.model_copy(
         update={"exposure": lighting.exposure * float(rng.uniform(0.97, 1.03))}
     )
-    after = camera.render(furn.scene(float(teach.furniture_q[-1])), T_c1, rng, light_after)
-    return _Captures(laser, scan, lighting, before, after, {"before": T_c0, "after": T_c1})
+    q_end = float(teach.furniture_q[-1])
+    after = camera.render(furn.scene(q_end), T_c1, rng, light_after)
+    # the second scan from where teaching ended (the laser tilted again over the same range);
+    # its own generator, so that the rest of the session does not depend on it
+    T_wl1 = model.laser_pose(qn)
+    scan_after = laser.scan(furn.scene(q_end), T_wl1, np.random.default_rng(rng.integers(2**63)))
+    return _Captures(
+        laser, scan, lighting, before, after, {"before": T_c0, "after": T_c1}, scan_after
+    )
 
 
 def _check_seed(seed: object) -> None:
@@ -512,6 +520,7 @@ def simulate_session(
     intrinsics: CameraIntrinsics | None = None,
     render: RenderSettings | None = None,
     style: TeacherStyle | None = None,
+    second_scan: bool = True,
 ) -> tuple[TeachSession, SimTruth]:
     """Simulate one whole teaching session of a piece of furniture of ``kind``.
 
@@ -520,7 +529,9 @@ def simulate_session(
     fixes the furniture (its pose in the WORLD; default: random, see
     :func:`random_furniture`), ``variant`` the kind's variant (default: random, or the first
     one for a given furniture), ``opening`` the joint coordinate to open to (m or rad; default
-    45–85 % of the joint range).  The same ``seed`` gives the same session.
+    45–85 % of the joint range), ``second_scan`` whether the laser scans again where teaching
+    ended (``scan_after``; without it the model keeps the odometry as recorded).  The same
+    ``seed`` gives the same session.
 
     Returns the :class:`~imfurn.io.session.TeachSession` (what the robot recorded: log,
     ``scan.npy`` points in the LASER frame at sample 0, ``before`` image at sample 0, ``after``
@@ -546,6 +557,7 @@ def simulate_session(
         before_sample=0,
         after_sample=len(log.samples) - 1,
         scan_sample=0,
+        scan_after_points=cap.scan_after.points_grid if second_scan else None,
         robot_spec=embed,
         kind=kind,
         metadata={
