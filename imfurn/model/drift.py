@@ -34,15 +34,19 @@ class OdometryNoise:
     """Prior of a wheel odometry's heading error (1 sigma, relative values: 0.01 = 1 %).
 
     ``wheel_scale``: each wheel's effective radius; ``track``: the track width; ``slip``: each
-    wheel's increment per sample; ``track_width`` (m) of a two-wheeled base, by default 1.4 x
-    the footprint radius.  The defaults are those of a well-calibrated indoor base on a hard
-    floor (odometry good to 1-2 % of the distance driven); a robot whose odometry is worse
-    should say so, or its model will claim more certainty than it has.
+    wheel's increment per sample; ``slip_events``: the chance per sample that one wheel slips
+    outright, by ``slip_event_size`` (rms) of its increment; ``track_width`` (m) of a
+    two-wheeled base, by default 1.4 x the footprint radius.  The defaults are those of a
+    well-calibrated indoor base on a hard floor (odometry good to 1-2 % of the distance driven,
+    a wheel slipping by 5-20 % now and then as a person pushes the robot); a robot whose
+    odometry is worse should say so, or its model will claim more certainty than it has.
     """
 
     wheel_scale: float = 0.01
     track: float = 0.01
     slip: float = 0.02
+    slip_events: float = 0.03
+    slip_event_size: float = 0.13
     track_width: float | None = None
 
 
@@ -88,15 +92,16 @@ def _prior_terms(
     """Cumulative regressors of the calibration terms (distance, turn), the cumulative slip
     variance per sample, and the two calibration variances."""
     f, dphi = increments[:, 0], increments[:, 2]
+    events = noise.slip_events * noise.slip_event_size**2  # one wheel's share per sample
     if holonomic:  # per-axis scale errors: the heading's own scale error and its noise
         dist = np.zeros(len(f))
-        step_var = (noise.slip * np.abs(dphi)) ** 2
+        step_var = (noise.slip**2 + events) * dphi**2
         var_dist, var_turn = 0.0, noise.wheel_scale**2
     else:
         b = noise.track_width or 1.4 * footprint_radius
         wheel = np.abs(f) + 0.5 * b * np.abs(dphi)
         dist = f
-        step_var = 2.0 * (noise.slip * wheel / b) ** 2
+        step_var = (2.0 * noise.slip**2 + events) * (wheel / b) ** 2
         var_dist = 2.0 * (noise.wheel_scale / b) ** 2
         var_turn = noise.track**2
     cum = np.concatenate(([0.0], np.cumsum(dist)))
