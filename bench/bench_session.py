@@ -196,6 +196,15 @@ def tail(rows: list[dict[str, float]], key: str, spec: str = ".1f") -> str:
     return " / ".join(format(x, spec) for x in (np.median(v), np.percentile(v, 95), v.max()))
 
 
+def worse(rows: list[dict[str, float]]) -> str:
+    """Sessions whose model with the fix is worse than without by more than 1 mm (hinge,
+    grasp) or 0.1° (direction), of those modelled right both ways."""
+    limits = {"hinge_w": 1.0, "grasp_w": 1.0, "dir": 0.1}
+    both = [r for r in rows if r.get("ok") and r.get("raw_ok")]
+    n = sum(any(k in r and r[k] > r[f"raw_{k}"] + lim for k, lim in limits.items()) for r in both)
+    return f"{n}/{len(both)}"
+
+
 def share(rows: list[dict[str, float]], key: str) -> str:
     v = [r[key] for r in rows if key in r]
     return f"{100 * np.mean(v):.0f}%" if v else "-"
@@ -236,7 +245,7 @@ def main() -> None:
     print("the model's 95 % region (axis or hinge; grasp: horizontal position).\n")
     head = (
         "| kind | odometry | dir err ° | hinge world mm | grasp world mm | "
-        "in 95 % (axis / hinge) | in 95 % (grasp) | fix used | fix err ° |"
+        "in 95 % (axis / hinge) | in 95 % (grasp) | fix used | fix err ° | worse |"
     )
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
@@ -255,7 +264,8 @@ def main() -> None:
                 f"| {kind} | {label} | {dirs} | "
                 f"{tail(ok, 'hinge_w')} | {tail(ok, 'grasp_w')} | {share(ok, cal)} | "
                 f"{share(ok, 'cal_grasp')} | {share(ok, 'fix_ok') if not pre else '-'} | "
-                f"{tail(ok, 'fix_err', '.3f') if not pre else '-'} |"
+                f"{tail(ok, 'fix_err', '.3f') if not pre else '-'} | "
+                f"{worse(rows) if not pre else '-'} |"
             )
 
 

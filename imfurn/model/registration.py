@@ -87,18 +87,20 @@ def register_scans(session: TeachSession, prior: HeadingDrift) -> ScanFix:
     source = session.scan_points_odom("scan_after")
     if len(target) < 100 or len(source) < 100:
         return ScanFix("kept_odometry", ref.sample, reason="a scan has under 100 points")
-    src_down = small_gicp.voxelgrid_sampling(source, DOWNSAMPLE)
+    # thinned, with the covariances GICP needs, once each
+    tgt, tgt_tree = small_gicp.preprocess_points(target, DOWNSAMPLE)
+    src, _ = small_gicp.preprocess_points(source, DOWNSAMPLE)
     res = small_gicp.align(
-        target,
-        source,
+        tgt,
+        src,
+        tgt_tree,
         registration_type="GICP",
-        downsampling_resolution=DOWNSAMPLE,
         max_correspondence_distance=MAX_CORRESPONDENCE,
         num_threads=1,
         max_iterations=30,
     )
     T = np.asarray(res.T_target_source)
-    overlap = float(res.num_inliers) / max(src_down.size(), 1)
+    overlap = float(res.num_inliers) / max(src.size(), 1)
     err = _yaw(T[:3, :3])
     moved = float(np.linalg.norm(T[:2, 3]))
     fix = ScanFix("applied", ref.sample, err, overlap=overlap, translation=moved)
