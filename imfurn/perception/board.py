@@ -25,6 +25,7 @@ from imfurn.perception.appearance import PATCH_SIZE, appearance_patch
 from imfurn.perception.lifting import Lifted, lift_quadrangles
 from imfurn.perception.patches import decimate_beams, scan_mesh
 from imfurn.perception.quadrangles import QuadrangleResult, detect_quadrangles
+from imfurn.perception.segments import LSD_SCALE_PRECISE
 from imfurn.perception.select import (
     EDGE_CANNY,
     EdgeField,
@@ -45,6 +46,9 @@ __all__ = ["PATCH_SIZE", "QUAD_CANNY", "appearance_patch", "front_board"]
 #: faint board edges (a wooden front in a wooden carcass) are worth the extra candidates.
 QUAD_CANNY = (20.0, 50.0)
 MAX_QUADRANGLES = 200
+#: Near-duplicate suppression of the before image's quadrangles: tighter than the photographs'
+#: default, as the scan and the after image tell close candidates apart.
+QUAD_NMS_TOL = 0.04
 RIM_WEIGHT = 1.0  # ranking weight of the rim-on-plane fraction (scan evidence)
 QUAD_WEIGHT = 0.3  # ranking weight of the relative quadrangle score (before-image evidence)
 CONTRAST_WEIGHT = 1.0  # ranking weight of the colour contrast across the weakest side
@@ -181,7 +185,16 @@ def front_board(
         return FrontBoardModel(
             reason="no scan surface in the before camera's view", timings_ms=timer.times, **base
         )
-    quads = detect_quadrangles(inp.before, max_candidates=MAX_QUADRANGLES, canny=QUAD_CANNY)
+    # the board is measured in metres from these corners: the precise line detector, no side
+    # on the image border (a board cut by the border has no measurable size)
+    quads = detect_quadrangles(
+        inp.before,
+        max_candidates=MAX_QUADRANGLES,
+        canny=QUAD_CANNY,
+        lsd_scale=LSD_SCALE_PRECISE,
+        border=False,
+        nms_tol=QUAD_NMS_TOL,
+    )
     timer.tick("quadrangles")
     if len(quads) == 0:
         return FrontBoardModel(

@@ -13,12 +13,25 @@ import numpy as np
 from imfurn._types import FloatArray
 from imfurn.perception.profiles import line_profiles
 
-__all__ = ["MIN_SUPPORT", "LineFamily", "kl_bernoulli", "side_triples"]
+__all__ = ["MIN_SUPPORT", "LineFamily", "kl_bernoulli", "side_triples", "top_k"]
 
 BACKGROUND_OFFSET = 6.0  # px: the local background of a side is sampled this far to either side
 BACKGROUND_FLOOR = 0.03  # background edge density never taken below this
 MIN_SUPPORT = 0.4  # every side of a candidate has at least this edge support
-MAX_TRIPLES = 6_000  # bound on top/bottom triples kept (most significant first)
+FRAME_SHARE = 0.25  # of a bound, the extra budget of items on the image border
+MAX_TRIPLES = 6_000  # bound on top/bottom triples kept (best edge evidence per pixel first)
+
+
+def top_k(key: np.ndarray, frame: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` largest ``key`` among the items not on the image border (``frame``
+    False) and of the ``FRAME_SHARE * k`` largest among those on it (unordered)."""
+    out = []
+    for sel, kk in ((~frame, k), (frame, int(FRAME_SHARE * k))):
+        idx = np.flatnonzero(sel)
+        if len(idx) > kk:
+            idx = idx[np.argpartition(-key[idx], kk)[:kk]]
+        out.append(idx)
+    return np.concatenate(out)
 
 
 def kl_bernoulli(s: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -31,9 +44,16 @@ def kl_bernoulli(s: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 class LineFamily:
     """One family of lines (horizontal or vertical) with edge profiles on each line and on the
-    two parallel lines :data:`BACKGROUND_OFFSET` px to either side (the local background)."""
+    two parallel lines :data:`BACKGROUND_OFFSET` px to either side (the local background).
 
-    def __init__(self, segs: FloatArray, edges: np.ndarray, orient: str, reach: FloatArray):
+    The first ``frame`` lines are image borders (full support in the edge maps): where the
+    number of sides kept is bounded, their sides have a budget of their own
+    (:func:`top_k`), so that the many sides along a border do not crowd out the measured ones."""
+
+    def __init__(
+        self, segs: FloatArray, edges: np.ndarray, orient: str, reach: FloatArray, frame: int = 0
+    ):
+        self.frame = frame
         self.on = line_profiles(segs, edges, orient, reach)
         self.u, self.c, self.hl = self.on.u, self.on.c, self.on.hl
         nrm = np.stack([-self.u[:, 1], self.u[:, 0]], axis=1) * BACKGROUND_OFFSET
@@ -105,6 +125,7 @@ def side_triples(
         return h, v1, v2, s[ok], s[ok]
     s, sig = H.measure(h, ta, tb)
     if len(h) > MAX_TRIPLES:
-        o = np.argpartition(-sig, MAX_TRIPLES)[:MAX_TRIPLES]
+        # per pixel of side, so that the short sides of small fronts compete with long lines
+        o = top_k(sig / (tb - ta), h < H.frame, MAX_TRIPLES)
         h, v1, v2, s, sig = h[o], v1[o], v2[o], s[o], sig[o]
     return h, v1, v2, s, sig

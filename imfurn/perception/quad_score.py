@@ -2,7 +2,8 @@
 
 In: plausible candidates (:class:`~.quad_search.Quads`), their :class:`~.corners.CornerTable`,
 line families and side lengths.  Out: ``(N,)`` scores, higher is better: mostly the weakest
-side's significance, plus the edge evidence at the corners and the segments' closure, less a
+side's significance per pixel of side (so that a small front ranks with a large one), plus the
+edge evidence at the corners and the segments' closure, less a
 penalty when a strong line splits the candidate.  Working image pixels.
 """
 
@@ -40,7 +41,8 @@ def quad_scores(
     closure = _closure(quads, table, el)
     corner_ev = _corner_evidence(quads, table, H, V, el)
     split = _crossed(quads, table, H, V, min_side)
-    return _score(quads.sig, closure, corner_ev) - _SPLIT_PENALTY * split
+    sig = quads.sig / np.maximum(el, 1.0)  # per pixel: the rank does not grow with the size
+    return _score(sig, closure, corner_ev) - _SPLIT_PENALTY * split
 
 
 def _closure(quads: Quads, table: CornerTable, el: FloatArray) -> FloatArray:

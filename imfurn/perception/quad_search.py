@@ -14,13 +14,23 @@ import numpy as np
 
 from imfurn._types import FloatArray
 from imfurn.perception.corners import CornerTable, corner_table, cross2, occluded_gap
-from imfurn.perception.families import MIN_SUPPORT, LineFamily, side_triples
+from imfurn.perception.edges import EDGE_TOL, N_BINS
+from imfurn.perception.families import (
+    FRAME_SHARE,
+    MIN_SUPPORT,
+    LineFamily,
+    side_triples,
+    top_k,
+)
 from imfurn.perception.quad_score import quad_scores
 
-__all__ = ["find_quadrangles"]
+__all__ = ["NMS_TOL", "find_quadrangles", "with_border"]
 
 _MAX_PER_FAMILY = 160  # longest segments kept per family (bounds the O(n^3) triple tables)
 _MAX_QUADS = 12_000  # bound on joined quadrangles scored
+_BORDER_PENALTY = 0.5  # score cost of each side on the image border (no edge evidence of its own)
+#: near-duplicates: all four corners within this fraction of the diagonal of a better candidate
+NMS_TOL = 0.08
 
 Triples = tuple[np.ndarray, np.ndarray, np.ndarray, FloatArray, FloatArray]
 Found = tuple[FloatArray, FloatArray, FloatArray]
@@ -58,18 +68,29 @@ def _empty() -> Found:
     return np.zeros((0, 4, 2)), np.zeros(0), np.zeros((0, 4))
 
 
-def find_quadrangles(segs: FloatArray, edges: np.ndarray, max_candidates: int) -> Found:
+def find_quadrangles(
+    segs: FloatArray,
+    edges: np.ndarray,
+    max_candidates: int,
+    *,
+    border: bool = False,
+    nms_tol: float = NMS_TOL,
+) -> Found:
     """Quadrangles of the working image, best first: corners ``(N, 4, 2)``, scores, supports.
 
     Families of near-horizontal and near-vertical lines, their corner table, top and bottom
     sides joined on their two verticals, left and right sides checked, plausible perspective
     rectangles scored (:func:`.quad_score.quad_scores`) and near-duplicates suppressed.
+    ``border``: the image's four borders count as lines with full edge support, so that a front
+    cut by the border (a side on the border) is a candidate too.  ``nms_tol``: see :func:`_nms`.
     """
     _, h, w = edges.shape
     size = float(max(h, w))
     min_len = max(8.0, 0.02 * size)  # shortest segment used as a side
     min_side = max(8.0, 0.025 * size)  # shortest side of a quadrangle
-    families = _families(segs, edges, min_len)
+    if border:
+        segs, edges = with_border(segs, edges)
+    families = _families(segs, edges, min_len, 2 if border else 0)
     if families is None:
         return _empty()
     H, V = families
@@ -78,7 +99,7 @@ def find_quadrangles(segs: FloatArray, edges: np.ndarray, max_candidates: int) -
     bot = side_triples(table.BL, table.BR, table.th, H, min_side)
     if top is None or bot is None:
         return _empty()
-    quads = _joined(top, bot, table, V, min_side)
+    quads = _joined(top, bot, table, V, min_side, H.frame)
     if quads is None:
         return _empty()
     plausible = _plausible(quads, table, (h, w), min_side)
@@ -86,16 +107,44 @@ def find_quadrangles(segs: FloatArray, edges: np.ndarray, max_candidates: int) -
         return _empty()
     quads, corners, el = plausible
     score = quad_scores(quads, table, H, V, el, min_side)
-    keep = _nms(corners, score, max_candidates)
+    on_border = None
+    if border:  # the frame's lines are the first two of each family (see with_border)
+        on_border = sum(
+            (q < 2).astype(np.intp) for q in (quads.qh1, quads.qh2, quads.qv1, quads.qv2)
+        )
+        score = score - _BORDER_PENALTY * on_border
+    keep = _nms(corners, score, max_candidates, nms_tol, on_border)
     return corners[keep], score[keep], quads.sup[keep]
 
 
+def with_border(segs: FloatArray, edges: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+    """The segments with the four image borders prepended (so that the top and bottom border
+    are the first two lines of the horizontal family, the left and right of the vertical one,
+    see :func:`_families`) and a copy of the edge maps in which the border rows and columns are
+    edges of the border's direction.  Working frame."""
+    _, h, w = edges.shape
+    x1, y1 = w - 1.0, h - 1.0
+    frame = np.array([[0, 0, x1, 0], [0, y1, x1, y1], [0, 0, 0, y1], [x1, 0, x1, y1]], float)
+    maps = edges.copy()
+    r = EDGE_TOL + 1
+    for b in range(N_BINS):
+        d = min(b, N_BINS - b)  # bins away from horizontal (bin 0)
+        if d <= 1:  # horizontal edges: the top and bottom rows
+            maps[b, :r, :] = 1
+            maps[b, h - r :, :] = 1
+        if abs(b - N_BINS // 2) <= 1:  # vertical edges: the left and right columns
+            maps[b, :, :r] = 1
+            maps[b, :, w - r :] = 1
+    return np.concatenate([frame, segs.reshape(-1, 4)]), maps
+
+
 def _families(
-    segs: FloatArray, edges: np.ndarray, min_len: float
+    segs: FloatArray, edges: np.ndarray, min_len: float, frame: int = 0
 ) -> tuple[LineFamily, LineFamily] | None:
     """The horizontal (within 50 deg, oriented to the right) and vertical (within 50 deg,
     oriented down) families of the segments at least ``min_len`` long; a segment may be in
-    both.  None when either has fewer than two lines."""
+    both.  ``frame``: the first lines of each family that are image borders.  None when either
+    has fewer than two lines."""
     if len(segs) == 0:
         return None
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
@@ -110,16 +159,24 @@ def _families(
     if len(is_h) < 2 or len(is_v) < 2:
         return None
     return (
-        LineFamily(segs[is_h], edges, "h", occluded_gap(length[is_h]) + 1.0),
-        LineFamily(segs[is_v], edges, "v", occluded_gap(length[is_v]) + 1.0),
+        LineFamily(segs[is_h], edges, "h", occluded_gap(length[is_h]) + 1.0, frame),
+        LineFamily(segs[is_v], edges, "v", occluded_gap(length[is_v]) + 1.0, frame),
     )
 
 
-def _join(top: Triples, bot: Triples, nv: int) -> tuple[np.ndarray, np.ndarray] | None:
+def _join(
+    top: Triples, bot: Triples, th: FloatArray, frame: int = 0
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Pairs ``(it, ib)`` of top and bottom triples on the same two vertical lines (at most
-    :data:`_MAX_QUADS`, those whose weaker horizontal side is most significant)."""
-    _, v1a, v2a, _, g_top = top
-    _, v1b, v2b, _, g_bot = bot
+    :data:`_MAX_QUADS`, those whose weaker horizontal side is most significant per pixel; ``th``
+    the corner table's parameters on the horizontal lines; pairs with a side on the first
+    ``frame`` lines, the image borders, have a budget of their own, see :func:`.families.top_k`)."""
+    h1, v1a, v2a, _, g_top = top
+    h2, v1b, v2b, _, g_bot = bot
+    nv = th.shape[1]
+    # significance per pixel of side: a small front's pair is not crowded out by long lines
+    g_top = g_top / np.maximum(th[h1, v2a] - th[h1, v1a], 1.0)
+    g_bot = g_bot / np.maximum(th[h2, v2b] - th[h2, v1b], 1.0)
     key_t = v1a * nv + v2a
     key_b = v1b * nv + v2b
     ob = np.argsort(key_b, kind="stable")
@@ -135,17 +192,17 @@ def _join(top: Triples, bot: Triples, nv: int) -> tuple[np.ndarray, np.ndarray] 
     ib = ob[first + within]
     if len(it) > _MAX_QUADS:
         pre = np.minimum(g_top[it], g_bot[ib])
-        sel = np.argpartition(-pre, _MAX_QUADS)[:_MAX_QUADS]
+        sel = top_k(pre, (h1[it] < frame) | (h2[ib] < frame), _MAX_QUADS)
         it, ib = it[sel], ib[sel]
     return it, ib
 
 
 def _joined(
-    top: Triples, bot: Triples, table: CornerTable, V: LineFamily, min_side: float
+    top: Triples, bot: Triples, table: CornerTable, V: LineFamily, min_side: float, frame: int
 ) -> Quads | None:
     """Top and bottom sides joined into quadrangles whose left and right sides are supported
     too (every side at least :data:`~.families.MIN_SUPPORT`)."""
-    pairs = _join(top, bot, table.TL.shape[1])
+    pairs = _join(top, bot, table.th, frame)
     if pairs is None:
         return None
     it, ib = pairs
@@ -196,9 +253,18 @@ def _plausible(
     return quads.take(idx), corners[idx], el[idx]
 
 
-def _nms(corners: np.ndarray, score: np.ndarray, max_keep: int) -> np.ndarray:
+def _nms(
+    corners: np.ndarray,
+    score: np.ndarray,
+    max_keep: int,
+    nms_tol: float = NMS_TOL,
+    on_border: np.ndarray | None = None,
+) -> np.ndarray:
     """Greedy suppression: a candidate is dropped when all four of its corners lie within
-    ``max(2 px, 4 % of the diagonal)`` of a better kept one.  Returns kept indices, best first."""
+    ``max(2 px, nms_tol * its diagonal)`` of a better kept one (with no more sides on the image
+    border, ``on_border`` ``(N,)``: a front near the border is not replaced by its copy with a
+    side on the border; at most ``FRAME_SHARE * max_keep`` of those are kept).  Returns kept
+    indices, best first."""
     n = len(corners)
     if n == 0 or max_keep <= 0:
         return np.zeros(0, np.intp)
@@ -212,12 +278,17 @@ def _nms(corners: np.ndarray, score: np.ndarray, max_keep: int) -> np.ndarray:
         np.hypot(flat[:, 4] - flat[:, 0], flat[:, 5] - flat[:, 1]),
         np.hypot(flat[:, 6] - flat[:, 2], flat[:, 7] - flat[:, 3]),
     )
-    tol = np.maximum(2.0, 0.04 * diag)
+    tol = np.maximum(2.0, nms_tol * diag)
     dead = np.zeros(n, bool)
     kept: list[int] = []
+    n_border, max_border = 0, int(FRAME_SHARE * max_keep)
     for i in order.tolist():
         if dead[i]:
             continue
+        if on_border is not None and on_border[i]:
+            if n_border >= max_border:
+                continue
+            n_border += 1
         kept.append(i)
         if len(kept) >= max_keep:
             break
@@ -229,5 +300,8 @@ def _nms(corners: np.ndarray, score: np.ndarray, max_keep: int) -> np.ndarray:
         cand = by_x[sub]
         d = flat[cand] - q
         d2 = d[:, 0::2] ** 2 + d[:, 1::2] ** 2
-        dead[cand[(d2 <= t * t).all(axis=1)]] = True
+        dup = (d2 <= t * t).all(axis=1)
+        if on_border is not None:
+            dup &= on_border[cand] >= on_border[i]
+        dead[cand[dup]] = True
     return np.asarray(kept, dtype=np.intp)

@@ -17,12 +17,18 @@ import numpy as np
 
 from imfurn._types import FloatArray
 from imfurn.errors import ImfurnError, InputError
-from imfurn.perception.edges import CANNY_HIGH, CANNY_LOW, EdgeMaps
+from imfurn.perception.edges import EdgeMaps
 from imfurn.perception.image import WORK_SIZE, work_image
-from imfurn.perception.quad_search import find_quadrangles
-from imfurn.perception.segments import segments_work
+from imfurn.perception.quad_search import NMS_TOL, find_quadrangles
+from imfurn.perception.segments import LSD_SCALE, segments_work
 
-__all__ = ["QuadrangleResult", "detect_quadrangles", "quad_iou", "quadrangles"]
+__all__ = ["PHOTO_CANNY", "QuadrangleResult", "detect_quadrangles", "quad_iou", "quadrangles"]
+
+#: Default Canny thresholds of the quadrangle search.  Lower than the edge stages' default
+#: ``(CANNY_LOW, CANNY_HIGH)``: fronts in real photographs are often separated from their
+#: neighbours by faint seams and shadow gaps only (the per-pixel ranking keeps the extra lines
+#: from crowding them out).
+PHOTO_CANNY = (20.0, 50.0)
 
 
 @dataclass(frozen=True)
@@ -73,7 +79,11 @@ def _empty(
 
 
 def quadrangles(
-    image: np.ndarray, *, max_candidates: int = 200, canny: tuple[float, float] | None = None
+    image: np.ndarray,
+    *,
+    max_candidates: int = 200,
+    canny: tuple[float, float] | None = None,
+    border: bool = True,
 ) -> list[FloatArray]:
     """Quadrangles in an image that may be the contour of a drawer or door front, best first.
 
@@ -85,9 +95,11 @@ def quadrangles(
     max_candidates
         At most this many candidates are returned.
     canny
-        ``(low, high)`` Canny thresholds of the edge evidence (default
-        ``(CANNY_LOW, CANNY_HIGH)``); lower values find fainter edges at the cost of more
-        candidates and time.
+        ``(low, high)`` Canny thresholds of the edge evidence (default :data:`PHOTO_CANNY`);
+        lower values find fainter edges at the cost of more candidates and time.
+    border
+        Whether a side may lie on the image border (a front cut by the border is then a
+        candidate, with the border as that side).
 
     Returns
     -------
@@ -103,7 +115,9 @@ def quadrangles(
         ``image`` is not an image (wrong number of dimensions or channels, unsupported dtype,
         float values outside ``[0, 1]`` or NaN).
     """
-    return detect_quadrangles(image, max_candidates=max_candidates, canny=canny).as_list()
+    return detect_quadrangles(
+        image, max_candidates=max_candidates, canny=canny, border=border
+    ).as_list()
 
 
 def detect_quadrangles(
@@ -112,21 +126,38 @@ def detect_quadrangles(
     max_candidates: int = 200,
     work_size: int = WORK_SIZE,
     canny: tuple[float, float] | None = None,
+    lsd_scale: float = LSD_SCALE,
+    border: bool = True,
+    nms_tol: float = NMS_TOL,
 ) -> QuadrangleResult:
-    """Like :func:`quadrangles` but also returns scores, side supports and the segments used."""
+    """Like :func:`quadrangles` but also returns scores, side supports and the segments used.
+
+    ``lsd_scale``: the line segment detector's internal scale in ``(0, 1]``
+    (:data:`~.segments.LSD_SCALE` by default; :data:`~.segments.LSD_SCALE_PRECISE` places the
+    lines more exactly on a clean image, at about twice the cost of the LSD).  ``nms_tol``: a
+    candidate whose four corners all lie within this fraction of its diagonal of a better one is
+    dropped (:data:`~.quad_search.NMS_TOL` by default: a loose bound, for coverage in a
+    photograph; a stage that tells near-duplicates apart by other evidence may want them kept).
+    """
     if not isinstance(max_candidates, int | np.integer) or max_candidates < 0:
         raise InputError(f"max_candidates must be an int >= 0, got {max_candidates!r}")
-    lo, hi = (CANNY_LOW, CANNY_HIGH) if canny is None else canny
+    lo, hi = PHOTO_CANNY if canny is None else canny
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
         raise InputError(f"canny thresholds must be 0 < low <= high, got {canny!r}", field="canny")
+    if not (isinstance(lsd_scale, float | int) and 0.0 < lsd_scale <= 1.0):
+        raise InputError(f"lsd_scale must be in (0, 1], got {lsd_scale!r}", field="lsd_scale")
+    if not (isinstance(nms_tol, float | int) and 0.0 <= nms_tol <= 1.0):
+        raise InputError(f"nms_tol must be in [0, 1], got {nms_tol!r}", field="nms_tol")
     wi = work_image(image, work_size=work_size)
     if wi is None or max_candidates == 0:
         return _empty()
     try:
-        segs, edges = segments_work(wi, canny=(float(lo), float(hi)))
+        segs, edges = segments_work(wi, canny=(float(lo), float(hi)), lsd_scale=float(lsd_scale))
     except cv2.error as exc:  # pragma: no cover - inputs are validated before
         raise ImfurnError(f"segment or edge detection failed: {exc}") from exc
-    corners, scores, support = find_quadrangles(segs, edges.maps, max_candidates)
+    corners, scores, support = find_quadrangles(
+        segs, edges.maps, max_candidates, border=border, nms_tol=float(nms_tol)
+    )
     segs_in = wi.to_input(segs) if len(segs) else np.zeros((0, 4))
     if len(corners) == 0:
         return _empty(segs_in, edges, wi.scale)

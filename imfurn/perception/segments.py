@@ -40,6 +40,8 @@ __all__ = [
     "CANNY_HIGH",
     "CANNY_LOW",
     "EDGE_TOL",
+    "LSD_SCALE",
+    "LSD_SCALE_PRECISE",
     "MIN_SIDE",
     "N_BINS",
     "WORK_SIZE",
@@ -64,10 +66,12 @@ __all__ = [
     "work_image",
 ]
 
-_LSD_SCALE = 0.8  # OpenCV's default internal down-scaling of the LSD
-# LSD reports coordinates of its internally scaled image divided by the scale; in the pixel-centre
-# convention the exact mapping adds 0.5 / scale - 0.5.
-_LSD_OFFSET = 0.5 / _LSD_SCALE - 0.5
+#: LSD's internal down-scaling for the quadrangle search of photographs (OpenCV's default is
+#: 0.8): at 0.5 the lines of real photographs are kept while much wood grain and clutter is
+#: dropped, at under half the cost.  :data:`LSD_SCALE_PRECISE` keeps OpenCV's default for
+#: segments whose position matters to the pixel (a board measured in metres).
+LSD_SCALE = 0.5
+LSD_SCALE_PRECISE = 0.8
 
 
 def hough_segments(edges: EdgeMaps) -> FloatArray:
@@ -92,20 +96,27 @@ def hough_segments(edges: EdgeMaps) -> FloatArray:
     return refine_on_edges(lines.reshape(-1, 4).astype(np.float64), edges)
 
 
-def _lsd(gray: np.ndarray) -> FloatArray:
-    """Raw LSD segments ``(K, 4)`` float64 in the pixel-centre frame of ``gray``."""
+def _lsd(gray: np.ndarray, scale: float = LSD_SCALE) -> FloatArray:
+    """Raw LSD segments ``(K, 4)`` float64 in the pixel-centre frame of ``gray``, the detector
+    running on a copy scaled by ``scale``."""
     try:
-        det = cv2.createLineSegmentDetector(cv2.LSD_REFINE_NONE, _LSD_SCALE)
+        det = cv2.createLineSegmentDetector(cv2.LSD_REFINE_NONE, scale)
         lines = det.detect(gray)[0]
     except cv2.error as exc:  # pragma: no cover - inputs are validated before
         raise ImfurnError(f"line segment detection failed: {exc}") from exc
     if lines is None or len(lines) == 0:
         return np.zeros((0, 4))
-    return lines.reshape(-1, 4).astype(np.float64) + _LSD_OFFSET
+    # LSD reports coordinates of its scaled copy divided by the scale; in the pixel-centre
+    # convention the exact mapping adds 0.5 / scale - 0.5
+    return lines.reshape(-1, 4).astype(np.float64) + (0.5 / scale - 0.5)
 
 
 def segments_work(
-    wi: WorkImage, *, merge: bool = True, canny: tuple[float, float] | None = None
+    wi: WorkImage,
+    *,
+    merge: bool = True,
+    canny: tuple[float, float] | None = None,
+    lsd_scale: float = LSD_SCALE,
 ) -> tuple[FloatArray, EdgeMaps]:
     """Segments of a working image and its edge maps (working frame).
 
@@ -114,7 +125,7 @@ def segments_work(
     through collinear groups.  Returns ``(segments (K, 4), edges)``, longest first.
     """
     edges = oriented_edges(wi, canny)
-    segs = _lsd(wi.gray)
+    segs = _lsd(wi.gray, lsd_scale)
     if merge:
         segs = np.concatenate([segs, hough_segments(edges)])
     if merge and len(segs):
@@ -144,7 +155,8 @@ def segments(
         Drop segments shorter than this (input pixels).
     merge
         Join collinear pieces and grow them along edges (see :func:`merge_collinear`,
-        :func:`extend_segments`); ``False`` returns the raw LSD output.
+        :func:`extend_segments`); ``False`` returns the raw LSD output (at
+        :data:`LSD_SCALE_PRECISE`).
     work_size
         The detector runs on a copy whose longer side is at most this many pixels.
 
@@ -163,7 +175,7 @@ def segments(
     wi = work_image(image, work_size=work_size)
     if wi is None:
         return np.zeros((0, 4))
-    segs, _ = segments_work(wi, merge=merge)
+    segs, _ = segments_work(wi, merge=merge, lsd_scale=LSD_SCALE_PRECISE)
     if len(segs) == 0:
         return np.zeros((0, 4))
     segs = wi.to_input(segs)
