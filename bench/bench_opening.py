@@ -20,6 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from imfurn.errors import NoKindFits
 from imfurn.model.build import build_model
 from imfurn.planning import Planner
 from imfurn.plugin.registry import default_registry
@@ -48,7 +49,10 @@ def _session(kind: str, seed: int, robot: MobileManipulator, col) -> dict:
         session, truth = simulate_session(kind, seed=sd, robot=robot)
     except Exception as exc:  # noqa: BLE001 - a scene the simulated person cannot teach
         return {"seed": seed, "before": f"teaching failed: {exc}"}
-    model = build_model(session)
+    try:
+        model = build_model(session)
+    except NoKindFits as exc:  # a failure of the modelling, counted as every mode's failure
+        return {"seed": seed, "before": f"modelling failed: {exc}"}
     if model.kind != kind:
         return {"seed": seed, "before": f"modelled as a {model.kind}"}
     taught = scene_from_session(truth, model, robot)
