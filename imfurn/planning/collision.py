@@ -23,7 +23,7 @@ import pinocchio as pin
 
 from imfurn._types import Config, FloatArray, Pose, Poses, Vec3
 from imfurn.geometry import planar_pose
-from imfurn.robot import MobileManipulator, example_robot_data_dir
+from imfurn.robot import MobileManipulator
 
 __all__ = ["Box", "Obstacle", "RobotCollisionModel", "coal_transform"]
 
@@ -60,18 +60,7 @@ class RobotCollisionModel:
     def __init__(self, robot: MobileManipulator, ignore: tuple[str, ...] = ("safety",)) -> None:
         self.robot = robot
         full = robot.full_model
-        path = robot.spec.urdf_path()
-        dirs = [str(path.parent), str(path.parent.parent)]
-        erd = example_robot_data_dir()
-        if erd is not None:
-            dirs += [str(erd.parent.parent), str(erd.parent), str(erd)]
-        self.geom = pin.buildGeomFromUrdf(
-            full, str(path), pin.GeometryType.COLLISION, package_dirs=dirs
-        )
-        # drop conservative safety volumes (e.g. TIAGo's hand_safety_box): not the robot's shape
-        drop = [str(o.name) for o in self.geom.geometryObjects if any(p in o.name for p in ignore)]
-        for name in drop:
-            self.geom.removeGeometryObject(name)
+        self.geom = robot.collision_geometry(ignore)
         self.gdata = self.geom.createData()
         self.data = full.createData()
         self.names = [o.name for o in self.geom.geometryObjects]

@@ -33,7 +33,6 @@ from imfurn.camera import CameraIntrinsics, project
 from imfurn.robot.build import urdf_joint_type
 from imfurn.robot.kinematics import arm_reach
 from imfurn.robot.manipulator import MobileManipulator
-from imfurn.robot.spec import example_robot_data_dir
 
 __all__ = ["BOARD", "Finding", "RobotCheck", "check_board", "check_robot", "self_collisions"]
 
@@ -271,13 +270,7 @@ def self_collisions(robot: MobileManipulator, theta: FloatArray) -> list[tuple[s
     ``safety``) are not the robot's shape and are left out."""
     full = robot.full_model
     path = robot.spec.urdf_path()
-    dirs = [str(path.parent), str(path.parent.parent)]
-    erd = example_robot_data_dir()
-    if erd is not None:
-        dirs += [str(erd.parent.parent), str(erd.parent), str(erd)]
-    geom = pin.buildGeomFromUrdf(full, str(path), pin.GeometryType.COLLISION, package_dirs=dirs)
-    for name in [str(o.name) for o in geom.geometryObjects if "safety" in o.name]:
-        geom.removeGeometryObject(name)
+    geom = robot.collision_geometry()
     geom.addAllCollisionPairs()
     srdf = _srdf_for(path)
     if srdf is not None:

@@ -157,6 +157,27 @@ class MobileManipulator:
         every other joint at :attr:`locked_configuration`."""
         return self._full_index.configuration(self._theta(theta), self.locked_configuration)
 
+    def collision_geometry(self, ignore: tuple[str, ...] = ("safety",)) -> pin.GeometryModel:
+        """The URDF's collision shapes on :attr:`full_model` (meshes found beside the URDF or
+        in example-robot-data), without those whose names contain one of ``ignore``
+        (conservative safety volumes such as TIAGo's ``hand_safety_box`` are not the robot's
+        shape)."""
+        import coal  # noqa: F401  (pinocchio's collision geometry needs coal loaded)
+
+        from imfurn.robot.spec import example_robot_data_dir
+
+        path = self.spec.urdf_path()
+        dirs = [str(path.parent), str(path.parent.parent)]
+        erd = example_robot_data_dir()
+        if erd is not None:
+            dirs += [str(erd.parent.parent), str(erd.parent), str(erd)]
+        geom = pin.buildGeomFromUrdf(
+            self.full_model, str(path), pin.GeometryType.COLLISION, package_dirs=dirs
+        )
+        for name in [str(o.name) for o in geom.geometryObjects if any(p in o.name for p in ignore)]:
+            geom.removeGeometryObject(name)
+        return geom
+
     @property
     def arm_columns(self) -> np.ndarray | None:
         """Column of each arm joint (spec order) in a pinocchio Jacobian of :attr:`model`,
