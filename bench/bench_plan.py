@@ -31,6 +31,7 @@ import statistics
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 # one core: the planner's matrices are small, BLAS threads would only add overhead and make
 # the process CPU time count more than one core
@@ -42,7 +43,7 @@ import numpy as np  # noqa: E402
 
 from imfurn.errors import ImfurnError  # noqa: E402
 from imfurn.planning import Planner, PlannerConfig  # noqa: E402
-from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec  # noqa: E402
+from imfurn.robot import MobileManipulator  # noqa: E402
 from imfurn.sim.execute import (  # noqa: E402
     RobotCollisionModel,
     execute,
@@ -55,12 +56,12 @@ KINDS = ("drawer", "sliding_door", "rotating_door")
 
 
 def load_robot(name: str) -> MobileManipulator:
+    """``bundled`` or the name of a spec under ``robots/``."""
     if name == "bundled":
-        return MobileManipulator(bundled_robot_spec())
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    return MobileManipulator(RobotSpec.load(root / "robots" / f"{name}.json"))
+        return MobileManipulator.bundled()
+    return MobileManipulator.from_file(
+        Path(__file__).resolve().parent.parent / "robots" / f"{name}.json"
+    )
 
 
 @dataclass

@@ -48,7 +48,7 @@ from imfurn.errors import ImfurnError  # noqa: E402
 from imfurn.geometry import make_pose  # noqa: E402
 from imfurn.model.build import build_model  # noqa: E402
 from imfurn.perception.relocate import relocate_board  # noqa: E402
-from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec  # noqa: E402
+from imfurn.robot import MobileManipulator  # noqa: E402
 from imfurn.sim import Unreachable, simulate_session  # noqa: E402
 from imfurn.sim.execute import _close_on_handle  # noqa: E402
 from imfurn.sim.look import camera_view  # noqa: E402
@@ -61,10 +61,12 @@ DEPTH_NOISE = 0.0015  # m: per-pixel depth noise of the "rgb-d noisy" mode (seed
 
 
 def load_robot(name: str) -> MobileManipulator:
+    """``bundled`` or the name of a spec under ``robots/``."""
     if name == "bundled":
-        return MobileManipulator(bundled_robot_spec())
-    root = Path(__file__).resolve().parent.parent
-    return MobileManipulator(RobotSpec.load(root / "robots" / f"{name}.json"))
+        return MobileManipulator.bundled()
+    return MobileManipulator.from_file(
+        Path(__file__).resolve().parent.parent / "robots" / f"{name}.json"
+    )
 
 
 @dataclass

@@ -26,7 +26,14 @@ import numpy as np
 
 from imfurn._types import FloatArray
 
-__all__ = ["HeadingDrift", "OdometryNoise", "body_increments", "correct_heading", "integrate"]
+__all__ = [
+    "HeadingDrift",
+    "OdometryNoise",
+    "body_increments",
+    "correct_heading",
+    "heading_allowance",
+    "integrate",
+]
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from imfurn._types import FloatArray, Points3, Pose
-from imfurn.geometry import unit
+from imfurn.geometry import invert, unit
 from imfurn.model.drift import HeadingDrift, OdometryNoise
 from imfurn.models import Articulation
 from imfurn.models.uncertainty import ModelUncertainty
@@ -109,7 +109,7 @@ def model_uncertainty(
     driven = float(np.sum(np.linalg.norm(np.diff(odo[: mid + 1, :2], axis=0), axis=1)))
     pos_var = (noise.wheel_scale * driven) ** 2 + (0.5e-3) ** 2  # plus the encoders' share
     base = np.append(odo[mid, :2], 0.0)
-    grasp = o if art.joint_type == "prismatic" else _grasp_point(art, P)
+    grasp = invert(T_furniture_teach)[:3, 3]  # the model's grasp: the furniture frame's origin
     lever_g = grasp - base
     lever_g[2] = 0.0
     n_g = _across(lever_g, up)
@@ -150,12 +150,3 @@ def model_uncertainty(
         grasp=R @ grasp_cov @ R.T,
         heading_sd=float(np.sqrt(heading_var)),
     )
-
-
-def _grasp_point(art: Articulation, P: Points3) -> FloatArray:
-    """A revolute fit's grasp with the furniture closed, as near as the samples tell: the
-    first handling sample placed on the fitted circle."""
-    a = unit(art.axis)
-    d = P[0] - art.origin
-    d = d - (d @ a) * a
-    return art.origin + unit(d) * float(art.radius or np.linalg.norm(d))

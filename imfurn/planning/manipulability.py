@@ -176,7 +176,7 @@ class Manipulability:
         self.trial_step = (float(trial_step[0]), float(trial_step[1]))
         self.set_error(self.error)
         self._perm = robot.arm_columns
-        self._to_model = robot._model_q  # theta -> pinocchio's q (a continuous joint: cos, sin)
+        self._to_model = robot.model_q  # theta -> pinocchio's q (a continuous joint: cos, sin)
         self._hid = robot.frame_id(robot.ee_frame)
         self.motions = trial_motions(robot.drive, self.trial_step)
         # the moved base frames of the trials (row k-1 for trial k): cos, sin, xy, turn

@@ -199,8 +199,9 @@ class Planner:
             check_start(task.T_world_furniture, q_init[:2], field="q_init")
         s_target = check_target_opening(model, target, field="target")
         error = model_error(cfg.error, model) if cfg.model_uncertainty else cfg.error
-        for manip in {id(self.manip): self.manip, id(self._fast_manip): self._fast_manip}.values():
-            manip.set_error(error)
+        self.manip.set_error(error)
+        if self._fast_manip is not self.manip:
+            self._fast_manip.set_error(error)
         obstacles = self._obstacles(task)
         header = {
             "robot": r.name,

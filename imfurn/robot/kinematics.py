@@ -37,7 +37,7 @@ class HandKinematics:
         self.model, self.data = robot.model, robot.data
         self.hand_id = robot.frame_id(robot.ee_frame)
         self.perm = robot.arm_columns
-        self.to_model = robot._model_q  # theta -> pinocchio's q (continuous joints: cos, sin)
+        self.to_model = robot.model_q  # theta -> pinocchio's q (continuous joints: cos, sin)
         self.drive = robot.drive
         self.nu = robot.nu
 

@@ -129,9 +129,10 @@ class MobileManipulator:
             )
         return theta
 
-    def _model_q(self, theta: FloatArray) -> FloatArray:
+    def model_q(self, theta: FloatArray) -> FloatArray:
         """theta in spec order -> pinocchio configuration of :attr:`model` (tree order; a
-        continuous joint as ``(cos, sin)``)."""
+        continuous joint as ``(cos, sin)``), unchecked: for the inner loops of kinematics and
+        C, which pass float arrays of the right length (:meth:`model_configuration` checks)."""
         if self._one_coordinate:
             return theta if self._perm is None else theta[self._inv]
         return self._index.configuration(theta, self._q_neutral)
@@ -139,7 +140,7 @@ class MobileManipulator:
     def model_configuration(self, theta: Any) -> FloatArray:
         """pinocchio's configuration of :attr:`model` (``nq`` coordinates, tree order, a
         continuous joint as ``(cos, sin)``) for arm angles ``theta`` (spec order)."""
-        return np.array(self._model_q(self._theta(theta)), dtype=np.float64)
+        return np.array(self.model_q(self._theta(theta)), dtype=np.float64)
 
     def theta_from_model(self, q_model: Any) -> FloatArray:
         """Arm angles (spec order) of a configuration of :attr:`model`; a continuous joint's
@@ -281,27 +282,27 @@ class MobileManipulator:
     def hand_pose(self, q: Any) -> FloatArray:
         """``T_world_hand`` (4x4) at configuration ``q``."""
         q = self._q(q)
-        pin.forwardKinematics(self.model, self.data, self._model_q(q[3:]))
+        pin.forwardKinematics(self.model, self.data, self.model_q(q[3:]))
         T_base_hand = pin.updateFramePlacement(self.model, self.data, self._hand_id)
         return self._compose(q[0], q[1], q[2], T_base_hand)
 
     def hand_pose_base(self, theta: Any) -> FloatArray:
         """``T_base_hand`` (4x4) for arm angles ``theta``."""
-        pin.forwardKinematics(self.model, self.data, self._model_q(self._theta(theta)))
+        pin.forwardKinematics(self.model, self.data, self.model_q(self._theta(theta)))
         return pin.updateFramePlacement(self.model, self.data, self._hand_id).homogeneous
 
     def frame_pose(self, q: Any, frame_name: str) -> FloatArray:
         """``T_world_<frame_name>`` (4x4): any link or frame, e.g. the camera or laser."""
         q = self._q(q)
         fid = self.frame_id(frame_name)
-        pin.forwardKinematics(self.model, self.data, self._model_q(q[3:]))
+        pin.forwardKinematics(self.model, self.data, self.model_q(q[3:]))
         T_base_frame = pin.updateFramePlacement(self.model, self.data, fid)
         return self._compose(q[0], q[1], q[2], T_base_frame)
 
     def frame_pose_base(self, theta: Any, frame_name: str) -> FloatArray:
         """``T_base_<frame_name>`` (4x4) for arm angles ``theta``."""
         fid = self.frame_id(frame_name)
-        pin.forwardKinematics(self.model, self.data, self._model_q(self._theta(theta)))
+        pin.forwardKinematics(self.model, self.data, self.model_q(self._theta(theta)))
         return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
 
     def camera_pose(self, q: Any) -> FloatArray:
@@ -320,7 +321,7 @@ class MobileManipulator:
         """``{link name: T_world_link}`` for every link of the reduced model (locked links
         included), for collision checking and display."""
         q = self._q(q)
-        pin.framesForwardKinematics(self.model, self.data, self._model_q(q[3:]))
+        pin.framesForwardKinematics(self.model, self.data, self.model_q(q[3:]))
         T_world_base = planar_pose(q[0], q[1], q[2])
         oMf = self.data.oMf
         T_base_links = np.array([oMf[i].homogeneous for _, i in self._bodies])
@@ -333,7 +334,7 @@ class MobileManipulator:
         """``J_m(theta)`` (6, n): hand twist ``(v, omega)`` per joint rate, in base axes, ``v``
         the velocity of the hand point (pinocchio LOCAL_WORLD_ALIGNED of the arm model)."""
         J = pin.computeFrameJacobian(
-            self.model, self.data, self._model_q(self._theta(theta)), self._hand_id, _LWA
+            self.model, self.data, self.model_q(self._theta(theta)), self._hand_id, _LWA
         )
         return J if self._perm is None else J[:, self._perm]
 
@@ -341,7 +342,7 @@ class MobileManipulator:
         """Arm Jacobian in world axes (6, n) and the hand position relative to the base
         origin, in world axes (rx, ry)."""
         J = pin.computeFrameJacobian(
-            self.model, self.data, self._model_q(q[3:]), self._hand_id, _LWA
+            self.model, self.data, self.model_q(q[3:]), self._hand_id, _LWA
         )
         if self._perm is not None:
             J = J[:, self._perm]

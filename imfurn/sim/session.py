@@ -457,7 +457,7 @@ class _Captures:
     before: np.ndarray
     after: np.ndarray
     T_world_camera: dict[str, Pose]
-    scan_after: LaserScan
+    scan_after: LaserScan | None
 
 
 def _capture(
@@ -466,8 +466,10 @@ def _capture(
     k: CameraIntrinsics,
     render: RenderSettings | None,
     rng: np.random.Generator,
+    second_scan: bool = True,
 ) -> _Captures:
-    """Scan and first image at sample 0, second image (furniture open) at the last sample."""
+    """Scan and first image at sample 0, second image (furniture open) and, with
+    ``second_scan``, the second scan at the last sample."""
     furn, teach = taught.furniture, taught.teach
     q0, qn = teach.q[0], teach.q[-1]
     lighting = Lighting().varied(rng, 0.2)
@@ -490,8 +492,8 @@ def _capture(
     after = camera.render(furn.scene(q_end), T_c1, rng, light_after)
     # the second scan from where teaching ended (the laser tilted again over the same range);
     # its own generator, so that the rest of the session does not depend on it
-    T_wl1 = model.laser_pose(qn)
-    scan_after = laser.scan(furn.scene(q_end), T_wl1, np.random.default_rng(rng.integers(2**63)))
+    own = np.random.default_rng(rng.integers(2**63))  # drawn either way: the same sessions
+    scan_after = laser.scan(furn.scene(q_end), model.laser_pose(qn), own) if second_scan else None
     return _Captures(
         laser, scan, lighting, before, after, {"before": T_c0, "after": T_c1}, scan_after
     )
@@ -546,7 +548,7 @@ def simulate_session(
     rng = np.random.default_rng(seed)
     k = intrinsics or CameraIntrinsics()
     taught = _Job(kind, furniture, variant, opening, style, reg, info, rng, model, ref, k).teach()
-    cap = _capture(model, taught, k, render, rng)
+    cap = _capture(model, taught, k, render, rng, second_scan)
     log, variant_used = taught.log, taught.board.variant
     session = TeachSession.create(
         log=log,
@@ -557,7 +559,7 @@ def simulate_session(
         before_sample=0,
         after_sample=len(log.samples) - 1,
         scan_sample=0,
-        scan_after_points=cap.scan_after.points_grid if second_scan else None,
+        scan_after_points=None if cap.scan_after is None else cap.scan_after.points_grid,
         robot_spec=embed,
         kind=kind,
         metadata={

@@ -49,7 +49,7 @@ def arm_reach(robot: MobileManipulator, n: int = 256, seed: int = 12345) -> ArmR
     jid = robot.model.getJointId(robot.arm_joint_names[0])
     th = rng.uniform(robot.lower, robot.upper, (n, robot.n_arm))
     P = np.array([robot.hand_pose_base(t)[:3, 3] for t in th])
-    pin.forwardKinematics(robot.model, robot.data, robot._model_q(robot.neutral_arm()))
+    pin.forwardKinematics(robot.model, robot.data, robot.model_q(robot.neutral_arm()))
     shoulder = np.asarray(robot.data.oMi[jid].translation, dtype=np.float64).copy()
     return ArmReach(shoulder, float(np.max(np.linalg.norm(P - shoulder, axis=1))))
 
