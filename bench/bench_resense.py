@@ -36,13 +36,13 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from bench_plan import load_robot  # noqa: E402  (the benches' one way to name a robot)
 
 from imfurn.errors import ImfurnError  # noqa: E402
 from imfurn.geometry import make_pose  # noqa: E402
@@ -58,15 +58,6 @@ cv2.setNumThreads(1)
 KINDS = ("drawer", "sliding_door", "rotating_door")
 MODES = ("image", "rgb-d", "rgb-d noisy")
 DEPTH_NOISE = 0.0015  # m: per-pixel depth noise of the "rgb-d noisy" mode (seeded)
-
-
-def load_robot(name: str) -> MobileManipulator:
-    """``bundled`` or the name of a spec under ``robots/``."""
-    if name == "bundled":
-        return MobileManipulator.bundled()
-    return MobileManipulator.from_file(
-        Path(__file__).resolve().parent.parent / "robots" / f"{name}.json"
-    )
 
 
 @dataclass
