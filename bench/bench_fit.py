@@ -164,11 +164,16 @@ def _spread(x: list[float]) -> dict[str, float]:
     }
 
 
-def positions_only(n: int, seed: int) -> None:
-    reg = built_ins()
+def positions_only(n: int, seed: int, every_kind: bool = False) -> None:
+    reg = get_plugin_manager() if every_kind else built_ins()
+    among = (
+        f"every installed kind ({', '.join(sorted(reg.kinds()))})"
+        if every_kind
+        else ("the built-in kinds only")
+    )
     print(
         f"\nPositions only (no orientations, no gripper), {n} tracks each, seed {seed}, "
-        "the built-in kinds only\n"
+        f"{among}\n"
         "\n| approach | kind | right kind % | taken for | bounds err. median / p95 / worst "
         "(samples) |\n|---|---|---|---|---|"
     )
@@ -196,9 +201,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="cases per kind and mode")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--positions-only", action="store_true", help="only the positions-only section")
+    ap.add_argument(
+        "--every-kind",
+        action="store_true",
+        help="positions only, fitted among every installed kind (a third party's included)",
+    )
     args = ap.parse_args()
-    if args.positions_only:
-        positions_only(args.n, args.seed)
+    if args.positions_only or args.every_kind:
+        positions_only(args.n, args.seed, args.every_kind)
         return
     print(f"{args.n} synthetic tracks per kind and mode, seed {args.seed}\n")
     print(

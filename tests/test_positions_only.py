@@ -188,3 +188,55 @@ def test_real_drawer_tracks_without_the_approach_stay_drawers():
     are too short and straight to tell from a slide by positions alone, before as after.)"""
     for f in sorted(shared_data("tracks", "drawer_one").glob("*.log")):
         assert imfurn.fit_track(np.loadtxt(f), source=str(f)).kind == "drawer", f.name
+
+
+def _bench_track(kind_or_motion: str, seed: int, index: int, given: bool):
+    """Track ``index`` of ``bench/bench_fit.py --positions-only --seed SEED`` (the same draws),
+    and the approach it is fitted with there (None without)."""
+    negative = kind_or_motion in NEGATIVE_MOTIONS
+    key = 100 + NEGATIVE_MOTIONS.index(kind_or_motion) if negative else None
+    rng = np.random.default_rng(
+        [seed, key] if negative else [seed, BUILT_IN.index(kind_or_motion), 7]
+    )
+    for _ in range(index + 1):
+        t = (
+            negative_track(kind_or_motion, rng)
+            if negative
+            else synthetic_track(kind_or_motion, rng)
+        )
+        a = _off_by_up_to_5_degrees(t.approach, rng) if given else None
+    return t, a
+
+
+@pytest.mark.parametrize(("seed", "index", "given"), [(0, 39, True), (7, 182, True)])
+def test_a_wobble_about_the_handle_then_the_retreat_is_no_pull(seed, index, given, built_ins):
+    """A 2 cm circle, then the straight retreat: the stretch that ends past the last pause
+    owes its travel to the retreat, and the final fit says so rather than taking a drawer."""
+    t, a = _bench_track("tiny_circle", seed, index, given)
+    with pytest.raises(NoKindFits):
+        art = imfurn.fit_track(t.positions, times=t.times, approach=a, registry=built_ins)
+        pytest.fail(f"taken for a {art.kind}")
+
+
+def test_two_outliers_at_the_start_do_not_tilt_a_drawer(built_ins):
+    """The chord of a drawer's pull is taken over the samples near a free line: two outliers
+    among the first three no longer make a level pull "rise 26°"."""
+    t, _ = _bench_track("drawer", 0, 36, False)
+    assert imfurn.fit_track(t.positions, times=t.times, registry=built_ins).kind == "drawer"
+
+
+def test_a_door_swings_one_way_from_the_grasp():
+    """A point on the hinge's circle but behind where the door was grasped lies on no swing:
+    it is an outlier of the door's fit, as far off as from the start of the arc."""
+    from imfurn.plugin.primitives import vertical_hinge
+    from imfurn.plugin.scoring import Track
+
+    r = 0.4
+    ang = np.r_[np.linspace(0.0, 1.0, 15), [-0.5]]
+    P = np.c_[r * np.cos(ang), r * np.sin(ang), np.zeros(len(ang))]
+    P[:, :2] += np.random.default_rng(0).normal(0.0, 0.002, (len(P), 2))
+    fit = vertical_hinge(
+        Track(P, UP, 0.02, 0.005, np.random.default_rng(0)), min_radius=0.12, max_radius=1.5
+    )
+    assert fit.residuals[:-1].max() < 0.02
+    assert fit.residuals[-1] == pytest.approx(2 * r * np.sin(0.25), abs=0.01)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from imfurn._types import Vec3
-from imfurn.errors import NoKindFits, PluginError
+from imfurn.errors import NoKindFits
 from imfurn.geometry import horizontal_unit, local_noise
 from imfurn.model.inputs import MAX_SAMPLES, TrackInput, check_track_input, read_only
 from imfurn.model.segmentation import (
@@ -32,6 +32,7 @@ from imfurn.model.segmentation import (
     robust_smoothed,
     trim_ends,
 )
+from imfurn.model.turning import TURN_SAMPLES, grip_approach, turn_log_likelihoods
 from imfurn.models import Articulation, Phases
 from imfurn.plugin.primitives import shared_fits
 from imfurn.plugin.registry import KindRegistry, default_registry, kind_rng
@@ -42,13 +43,10 @@ from imfurn.plugin.scoring import (
     Track,
     checked_fit,
     effective_fraction,
-    grip,
     inlier_threshold,
     score_fit,
     select,
     shared_sigma,
-    turn_log_likelihood,
-    turn_sigma,
 )
 
 __all__ = [
@@ -164,9 +162,12 @@ def analyse_track(
         source=source,
     )
     fitter = _TrackFitter(reg, _kinds_to_fit(reg, kind), track_input, seed, forced=kind is not None)
-    found = fitter.attempt(*fitter.handling_span())
+    span = fitter.handling_span()
+    found = fitter.attempt(*span)
+    if fitter.whole:
+        found = fitter.guarded(found, released=span[1] < track_input.n)
     phases = phases_from_handle(track_input.positions, found.start, found.stop)
-    final = fitter.with_grip_approach(found)
+    final = fitter.withgrip_approach(found)
     best = select(final.scored, final.failed)
     return TrackAnalysis(
         best.articulation, final.scored, phases, final.approach_source, final.track, final.failed
@@ -320,17 +321,42 @@ class _TrackFitter:
         (:func:`~imfurn.model.segmentation.moved_along`)."""
         found = self.attempt(a0, b0)
         best = next((sf for sf in found.scored if sf.reason is None), None)
-        if best is None or best.q is None:
+        if best is None or best.q is None or self._guard(found, best) is not None:
             return None
-        if self._continues(found, best.kind):
-            return None
-        scale = best.articulation.radius if best.articulation.joint_type == "revolute" else 1.0
-        q = best.q * float(scale or 1.0)
-        inl = best.inliers if best.inliers.sum() >= 2 else np.ones(len(q), dtype=bool)
-        if not moved_along(q[inl], self._light[found.start : found.stop][inl], net=True):
-            return None  # the hand went about the handle more than along the kind's motion
+        q, inl = _travel(best)
         idx = np.arange(len(q))
         return found.start, found.stop, np.interp(idx, idx[inl], q[inl])  # outliers bridged
+
+    def _guard(self, found: _Attempt, sf: ScoredFit, *, final: bool = False) -> str | None:
+        """Why the plausible fit ``sf`` of a stretch from grasp to release is still no handling
+        phase, or None: the hand goes on along the kind's motion after it (:meth:`_continues`),
+        or the kind's net travel is less than
+        :data:`~imfurn.model.segmentation.MIN_EFFICIENCY` of the hand's path
+        (:func:`~imfurn.model.segmentation.moved_along`)."""
+        if sf.q is None:
+            return None
+        if not final and self._continues(found, sf.kind):
+            return "the hand goes on along this motion after the release: a piece of a longer one"
+        q, inl = _travel(sf)
+        if not moved_along(q[inl], self._light[found.start : found.stop][inl], net=True):
+            return "the hand went about the handle more than along this motion"
+        return None
+
+    def guarded(self, found: _Attempt, *, released: bool = True) -> _Attempt:
+        """``found`` with every plausible fit that fails :meth:`_guard` rejected for its reason:
+        the final fit of a teaching track whose phases no kind explained whole (the
+        segmentation then returns the stretch so that every kind says why).  ``released``:
+        False when the hand never let go after the grasp (the stretch runs to the track's end,
+        return included), which no kind explains."""
+        never = "the hand never lets go after the grasp: no release before the return"
+        scored = [
+            sf
+            if sf.reason is not None
+            else replace(sf, reason=self._guard(found, sf, final=True) if released else never)
+            for sf in found.scored
+        ]
+        scored.sort(key=lambda sf: (sf.reason is not None, sf.score))
+        return replace(found, scored=scored)
 
     def _continues(self, found: _Attempt, kind: str) -> bool:
         """Whether the hand goes on along ``kind``'s motion after the end of ``found``, by
@@ -360,7 +386,7 @@ class _TrackFitter:
         reach = float(np.max(head)) if len(head) else float(q[e - s - 1])
         return float(np.median(q[tail][inl][-3:])) - reach > CONTINUE_TRAVEL
 
-    def with_grip_approach(self, found: _Attempt) -> _Attempt:
+    def withgrip_approach(self, found: _Attempt) -> _Attempt:
         """``found`` refitted with the approach from the grip over the whole handling phase
         (the hand's rotations carried back to the closed board by the selected kind's motion)
         when the approach came from the orientations: a better normal for the kinds' priors and
@@ -368,11 +394,22 @@ class _TrackFitter:
         if found.approach_source != "orientations":
             return found
         best = select(found.scored, found.failed)
-        v = _grip_approach(self.reg, best, found.track)
+        v = grip_approach(self.reg, best, found.track)
         track_approach = found.track.approach
         if v is None or track_approach is None or v @ track_approach >= 1.0 - 1e-10:
             return found
         return self.fit_span(found.start, found.stop, read_only(v), found.approach_source)
+
+
+def _travel(sf: ScoredFit) -> tuple[np.ndarray, np.ndarray]:
+    """The joint coordinate of a scored fit in metres of hand travel, and its inliers (all
+    samples when it has fewer than two)."""
+    assert sf.q is not None
+    art = sf.articulation
+    scale = art.radius if art.joint_type == "revolute" else 1.0
+    q = sf.q * float(scale or 1.0)
+    inl = sf.inliers if sf.inliers.sum() >= 2 else np.ones(len(q), dtype=bool)
+    return q, inl
 
 
 def _span_track(
@@ -424,7 +461,7 @@ def _score_fits(
         if track.orientations is None:
             break
         plain = [score_fit(k, f, track, sigma, independent=indep) for k, f in fits.items()]
-        turn, broken = _turn_log_likelihoods(reg, plain, fits, track, indep)
+        turn, broken = turn_log_likelihoods(reg, plain, fits, track, indep)
         if not broken:
             break
         failed.update(broken)
@@ -457,79 +494,6 @@ CONTINUE_PATH = 0.3
 CONTINUE_TRAVEL = 0.18
 #: ... of which at least this fraction are inliers of the fit (gross outliers are the rest).
 CONTINUE_INLIERS = 0.6
-
-#: Samples per kind at which the board's rotation is asked of the plugin to score the turning.
-TURN_SAMPLES = 12
-
-
-def _grip_approach(reg: KindRegistry, best: ScoredFit, track: Track) -> np.ndarray | None:
-    """The approach (unit, horizontal) as the hand's z axis in its grip on the closed board
-    (:func:`~imfurn.plugin.scoring.grip`), over the inliers of ``best``; None if too few."""
-    if track.orientations is None or best.q is None:
-        return None
-    try:
-        sampled = _board_rotations(reg, best.articulation, best.q, best.inliers, 2 * TURN_SAMPLES)
-    except PluginError:
-        if reg.strict:
-            raise
-        return None  # reported by the registry; the approach from the first samples stays
-    if sampled is None:
-        return None
-    idx, D = sampled
-    return horizontal_unit(grip(track.orientations[idx], D)[0][:, 2], track.up, 0.3)
-
-
-def _board_rotations(
-    reg: KindRegistry, art: Articulation, q: np.ndarray, inliers: np.ndarray, most: int
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Up to ``most`` inlier indices spread over the handling phase and the board's rotation
-    (k, 3, 3) at each one's joint coordinate ``q`` (the kind's board motion); None with fewer
-    than three inliers."""
-    idx = np.flatnonzero(inliers)
-    if len(idx) < 3:
-        return None
-    idx = idx[np.linspace(0, len(idx) - 1, min(most, len(idx))).round().astype(int)]
-    return idx, np.array([reg.board_motion(art, float(q[i]))[:3, :3] for i in idx])
-
-
-def _turn_log_likelihoods(
-    reg: KindRegistry,
-    scored: list[ScoredFit],
-    fits: dict[str, KindFit],
-    track: Track,
-    independent: float,
-) -> tuple[list[float], dict[str, str]]:
-    """Per kind (in ``fits`` order), the log-likelihood of the hand's orientations: a hand
-    holding the handle turns as the kind's board motion turns at each sample's q (a drawer's
-    not at all, a door's about its hinge).  Scored on up to :data:`TURN_SAMPLES` inliers,
-    scaled to all of them, with one noise scale shared by every kind.  Also the kinds whose
-    plugin gave no usable board motion (kind → why; strict mode raises instead)."""
-    assert track.orientations is not None
-    by_kind = {sf.kind: sf for sf in scored}
-    residuals = []
-    broken: dict[str, str] = {}
-    for k, f in fits.items():
-        sf = by_kind[k]
-        try:
-            sampled = _board_rotations(reg, sf.articulation, f.q, sf.inliers, TURN_SAMPLES)
-        except PluginError as exc:
-            if reg.strict:
-                raise
-            broken[k] = str(exc)
-            sampled = None
-        if sampled is None:
-            residuals.append(np.zeros(0))
-            continue
-        idx, D = sampled
-        residuals.append(grip(track.orientations[idx], D)[1])
-    if broken:
-        return [], broken
-    sigma = turn_sigma(residuals)
-    lls = [
-        turn_log_likelihood(a, sigma) * independent * (sf.inliers.sum() / len(a)) if len(a) else 0.0
-        for a, sf in zip(residuals, (by_kind[k] for k in fits), strict=True)
-    ]
-    return lls, broken
 
 
 def _fit(reg: KindRegistry, kind: str, track: Track) -> tuple[KindFit | None, str | None]:

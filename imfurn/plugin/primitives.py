@@ -116,8 +116,12 @@ def _horizontal_line(track: Track) -> KindFit:
     # chord from the first to the last samples (a vertical arc has horizontal-looking inliers)
     X = P[inl] - P[inl].mean(axis=0)
     free = np.linalg.svd(X, full_matrices=False)[2][0] if len(X) >= 2 else direction
-    m = min(5, max(3, len(P) // 4), len(P))  # medians of 3-5 samples shrug off an outlier
-    chord = np.median(P[-m:], axis=0) - np.median(P[:m], axis=0)
+    # the chord over the samples near a free line (any elevation: a vertical arc keeps its
+    # rise, while outliers at the ends — which the medians alone may not outvote — drop out)
+    near = fit_line(P, threshold=track.threshold, seed=track.rng).inliers
+    E = P[near] if near.sum() >= 2 else P
+    m = min(5, max(3, len(E) // 4), len(E))  # medians of 3-5 samples shrug off an outlier
+    chord = np.median(E[-m:], axis=0) - np.median(E[:m], axis=0)
     elevations = [np.pi / 2 - axis_angle_to(free, track.up)]
     if np.linalg.norm(chord) > 1e-6:
         elevations.append(np.pi / 2 - axis_angle_to(chord, track.up))
@@ -233,6 +237,11 @@ def vertical_hinge(track: Track, *, min_radius: float, max_radius: float) -> Kin
         idx = np.flatnonzero(inl)
         q[idx] = door_angles - door_angles[0]
     axis = sign * up
+    # a door swings one way from where it was grasped: a point behind the start lies on the
+    # circle but not on any swing, and is as far from the swing as from the start of its arc
+    behind = 2.0 * radius * np.sin(np.minimum(np.maximum(-q, 0.0), np.pi) / 2.0)
+    residuals = np.hypot(residuals, behind)
+    inl = inl & (behind < track.threshold)
     params: dict[str, float | str] = {"swept_deg": float(np.degrees(np.ptp(q[inl])))}
     approach = track.approach
     if approach is None:
