@@ -5,7 +5,7 @@ bundled robot unless ``--robot``) are modelled from what the robot recorded — 
 odometry, gripper — never from ground-truth hand poses.  Seeded: the same command prints the
 same table.
 
-    python bench/bench_session.py [--n 100] [--seed 0] [--robot SPEC]
+    python bench/bench_session.py [--n 100] [--seed 0] [--robot SPEC] [--base-scans]
 
 Columns
   taught        sessions the simulated teacher could teach (12 random furniture draws each)
@@ -22,7 +22,8 @@ Columns
   phases ±1     all four phase boundaries within one sample of the truth
   opened        taught opening / requested opening (median)
   sim s         time to simulate one session (scan, two images, log)
-  model ms      time to build the model (trajectory, segmentation, fit)
+  model ms      CPU time (time.process_time) to build the model (odometry fix, trajectory,
+                segmentation, fit, board); run with OMP_NUM_THREADS=1 for one core
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 from imfurn.errors import NoKindFits
 from imfurn.geometry import axis_angle_to, invert
 from imfurn.model.build import build_model
+from imfurn.model.registration import corrected_odometry
 from imfurn.model.uncertainty import _basis
 from imfurn.robot import MobileManipulator, RobotSpec
 from imfurn.sim import simulate_session
@@ -72,24 +74,47 @@ def _inside(err: np.ndarray, cov: np.ndarray) -> float:
     return float(d2 <= CHI2_95[len(err)])
 
 
-def one(kind: str, seed: int, robot: MobileManipulator) -> dict[str, float]:
-    """The figures of one session's model with the second scan's fix (keys as the columns)
-    and without it (the same keys prefixed ``raw_``)."""
+def one(
+    kind: str, seed: int, robot: MobileManipulator, base_scans: bool = False
+) -> dict[str, float]:
+    """The figures of one session's model with the second scan's fix (keys as the columns),
+    without it (the same keys prefixed ``raw_``) and, with ``base_scans``, with the base
+    laser's scans during teaching (prefixed ``base_``; the second scan kept as the fallback)."""
     t0 = time.perf_counter()
     try:
-        session, truth = simulate_session(kind, seed=seed, robot=robot)
+        session, truth = simulate_session(kind, seed=seed, robot=robot, base_scans=base_scans)
     except Unreachable:
         return {"taught": 0.0}
     t_sim = time.perf_counter() - t0
-    bare = session.model_copy(update={"scan_after": None, "scan_after_points": None})
+    no_base = {"base_scans": None, "base_scan_ranges": None}
+    bare = session.model_copy(update={"scan_after": None, "scan_after_points": None, **no_base})
     out = figures(kind, bare, truth, t_sim)
-    fixed = figures(kind, session, truth, t_sim)
+    fixed = figures(kind, session.model_copy(update=no_base), truth, t_sim)
     fixed.update({f"raw_{k}": v for k, v in out.items()})
+    if base_scans:
+        based = figures(kind, session, truth, t_sim)
+        fixed.update({f"base_{k}": v for k, v in based.items()})
+        exact = figures(kind, bare.with_odometry(true_odometry(truth)), truth, t_sim)
+        fixed.update({f"true_{k}": v for k, v in exact.items()})
     return fixed
 
 
+def true_odometry(truth: SimTruth) -> np.ndarray:
+    """(N, 3) the true base poses ``(x, y, phi)`` in the teach frame: odometry without drift."""
+    T_ow = invert(truth.teach.T_world_odom)
+    poses = [T_ow @ T for T in truth.teach.T_world_base]
+    return np.array([(T[0, 3], T[1, 3], np.arctan2(T[1, 0], T[0, 0])) for T in poses])
+
+
+def heading_errors(session, truth: SimTruth) -> np.ndarray:
+    """(N,) |corrected - true| heading (deg) at every sample, teach frame."""
+    drift, _ = corrected_odometry(session)
+    true = true_odometry(truth)[:, 2]
+    return np.degrees(np.abs(np.angle(np.exp(1j * (drift.odometry[:, 2] - true)))))
+
+
 def figures(kind: str, session, truth: SimTruth, t_sim: float) -> dict[str, float]:
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     try:
         model = build_model(session)
     except NoKindFits:
@@ -99,7 +124,7 @@ def figures(kind: str, session, truth: SimTruth, t_sim: float) -> dict[str, floa
             "phases": 0.0,
             "opened": truth.opening / truth.teach.requested_opening,
         }
-    t_model = time.perf_counter() - t0
+    t_model = time.process_time() - t0
     out: dict[str, float] = {
         "taught": 1.0,
         "sim": t_sim,
@@ -116,7 +141,10 @@ def figures(kind: str, session, truth: SimTruth, t_sim: float) -> dict[str, floa
     if model.kind != kind:
         return out
     fix = model.provenance.get("odometry_fix", {})
-    if fix.get("status") != "no_second_scan":
+    if fix.get("source") == "base_scans":
+        out["fix_ok"] = float(fix.get("status") == "applied")
+        out["fix_err"] = float(heading_errors(session, truth).max())
+    elif fix.get("status") != "no_second_scan":
         out["fix_ok"] = float(fix.get("status") == "applied")
         if fix.get("status") == "applied":
             k = len(truth.teach.T_world_base) - 1
@@ -196,13 +224,31 @@ def tail(rows: list[dict[str, float]], key: str, spec: str = ".1f") -> str:
     return " / ".join(format(x, spec) for x in (np.median(v), np.percentile(v, 95), v.max()))
 
 
-def worse(rows: list[dict[str, float]]) -> str:
-    """Sessions whose model with the fix is worse than without by more than 1 mm (hinge,
-    grasp) or 0.1° (direction), of those modelled right both ways."""
-    limits = {"hinge_w": 1.0, "grasp_w": 1.0, "dir": 0.1}
-    both = [r for r in rows if r.get("ok") and r.get("raw_ok")]
-    n = sum(any(k in r and r[k] > r[f"raw_{k}"] + lim for k, lim in limits.items()) for r in both)
-    return f"{n}/{len(both)}"
+LIMITS = {"hinge_w": 1.0, "grasp_w": 1.0, "dir": 0.1}
+
+
+def worse_rows(rows: list[dict[str, float]], pre: str = "") -> list[tuple[int, str]]:
+    """``(row, what)`` of the sessions whose model with the fix (keys prefixed ``pre``) is
+    worse than without (``raw_``) by more than 1 mm (hinge, grasp) or 0.1° (direction), of
+    those modelled right both ways."""
+    out = []
+    for i, r in enumerate(rows):
+        if not (r.get(f"{pre}ok") and r.get("raw_ok")):
+            continue
+        bad = [
+            f"{k} {r[f'raw_{k}']:.2f} -> {r[pre + k]:.2f}"
+            for k, lim in LIMITS.items()
+            if pre + k in r and r[pre + k] > r[f"raw_{k}"] + lim
+        ]
+        if bad:
+            out.append((i, ", ".join(bad)))
+    return out
+
+
+def worse(rows: list[dict[str, float]], pre: str = "") -> str:
+    """How many sessions :func:`worse_rows` finds, of those modelled right both ways."""
+    both = [r for r in rows if r.get(f"{pre}ok") and r.get("raw_ok")]
+    return f"{len(worse_rows(rows, pre))}/{len(both)}"
 
 
 def share(rows: list[dict[str, float]], key: str) -> str:
@@ -215,14 +261,23 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100, help="sessions per kind")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
+    ap.add_argument(
+        "--base-scans",
+        action="store_true",
+        help="simulate the base laser's level scans during teaching and model with them too",
+    )
+    ap.add_argument("--kinds", default=",".join(KINDS), help="comma-separated kinds")
     args = ap.parse_args()
     robot = (
         MobileManipulator(RobotSpec.load(args.robot)) if args.robot else MobileManipulator.bundled()
     )
+    kinds = [k for k in args.kinds.split(",") if k]
     print(f"robot {robot.name}, {args.n} sessions per kind, seed {args.seed}\n")
     results = {}
-    for ki, kind in enumerate(KINDS):
-        rows = [one(kind, args.seed * 100003 + ki * 10007 + i, robot) for i in range(args.n)]
+    for kind in kinds:
+        ki = KINDS.index(kind)
+        seeds = [args.seed * 100003 + ki * 10007 + i for i in range(args.n)]
+        rows = [one(kind, sd, robot, args.base_scans) | {"seed": sd} for sd in seeds]
         results[kind] = (len(rows), [r for r in rows if r["taught"]])
     head = (
         "| kind | taught | kind ok | phases ±1 | opened | range err | radius err mm | "
@@ -240,33 +295,51 @@ def main() -> None:
             f"{fmt(median(ok, 'dir_f'), '.2f')} | {fmt(median(ok, 'hinge'))} | "
             f"{median(rows, 'sim'):.2f} | {tail(rows, 'model', '.3f')} |"
         )
-    print("\nWhat the robot uses to open, in the world (median / p95 / worst), without and with")
-    print("the second scan's heading fix; calibration = share of sessions whose truth lies in")
-    print("the model's 95 % region (axis or hinge; grasp: horizontal position).\n")
+    print("\nWhat the robot uses to open, in the world (median / p95 / worst), as recorded, with")
+    print("the second scan's heading fix and (--base-scans) with the base laser's scans;")
+    print("calibration = share of sessions whose truth lies in the model's 95 % region (axis or")
+    print("hinge; grasp: horizontal position); fix err: the second scan's heading error, or the")
+    print("base scans' worst corrected heading over the samples (deg).\n")
     head = (
         "| kind | odometry | dir err ° | hinge world mm | grasp world mm | "
-        "in 95 % (axis / hinge) | in 95 % (grasp) | fix used | fix err ° | worse |"
+        "in 95 % (axis / hinge) | in 95 % (grasp) | fix used | fix err ° | worse | model ms |"
     )
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
+    modes = [("as recorded", "raw_"), ("fixed by 2nd scan", "")]
+    if args.base_scans:
+        modes += [("base scans", "base_"), ("true base poses", "true_")]
+    prefixes = ("raw_", "base_", "true_")
     for kind, (_, rows) in results.items():
-        for label, pre in (("as recorded", "raw_"), ("fixed by 2nd scan", "")):
-            ok = [
-                {k[len(pre) :]: v for k, v in r.items() if k.startswith(pre) or not pre}
-                for r in rows
-            ]
-            if not pre:
-                ok = [{k: v for k, v in r.items() if not k.startswith("raw_")} for r in rows]
+        for label, pre in modes:
+            if pre:
+                ok = [{k[len(pre) :]: v for k, v in r.items() if k.startswith(pre)} for r in rows]
+            else:
+                ok = [{k: v for k, v in r.items() if not k.startswith(prefixes)} for r in rows]
             ok = [r for r in ok if r.get("ok")]
             cal = "cal_axis" if kind != "rotating_door" else "cal_hinge"
             dirs = tail(ok, "dir", ".2f") if kind != "rotating_door" else "-"
+            fixed = pre in ("", "base_")
             print(
                 f"| {kind} | {label} | {dirs} | "
                 f"{tail(ok, 'hinge_w')} | {tail(ok, 'grasp_w')} | {share(ok, cal)} | "
-                f"{share(ok, 'cal_grasp')} | {share(ok, 'fix_ok') if not pre else '-'} | "
-                f"{tail(ok, 'fix_err', '.3f') if not pre else '-'} | "
-                f"{worse(rows) if not pre else '-'} |"
+                f"{share(ok, 'cal_grasp')} | {share(ok, 'fix_ok') if fixed else '-'} | "
+                f"{tail(ok, 'fix_err', '.3f') if fixed else '-'} | "
+                f"{worse(rows, pre) if fixed else '-'} | {tail(ok, 'model', '.3f')} |"
             )
+    print("\nSessions made worse by more than 1 mm / 0.1° (seed: figure as recorded -> fixed):\n")
+    for kind, (_, rows) in results.items():
+        for label, pre in modes[1:3]:
+            for i, what in worse_rows(rows, pre):
+                r = rows[i]
+                exact = ""
+                if "true_ok" in r:
+                    exact = (
+                        " (true base poses: "
+                        + ", ".join(f"{k} {r['true_' + k]:.2f}" for k in LIMITS if "true_" + k in r)
+                        + ")"
+                    )
+                print(f"- {kind}, {label}, seed {int(r['seed'])}: {what}{exact}")
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from pydantic.json_schema import SkipJsonSchema
 from imfurn._files import MAX_IMAGE_PIXELS, atomic_write_text
 from imfurn.camera import CameraIntrinsics
 from imfurn.errors import FormatError, InputError
+from imfurn.io.session_base_scans import BaseScansRef, base_ranges_array
 from imfurn.io.session_format import (
     CAMERA_FIELDS,
     CAPTURE_NAME,
@@ -143,6 +144,11 @@ class TeachSession(BaseModel):
         description="optional second scan after teaching (same laser, e.g. at the last "
         "sample); registered to the first, it corrects the odometry's heading drift",
     )
+    base_scans: BaseScansRef | None = Field(
+        None,
+        description="optional (format 1.2): the base laser's level 2D scans during teaching, "
+        "with their times; matched to the first, they correct the odometry's heading at each",
+    )
     kind: str | None = Field(None, description="furniture kind when known (e.g. 'drawer')")
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="free-form JSON (recorder name, site, operator...)"
@@ -150,6 +156,7 @@ class TeachSession(BaseModel):
     images: SkipJsonSchema[dict[str, np.ndarray]] = Field(default_factory=dict, exclude=True)
     scan_points: SkipJsonSchema[np.ndarray | None] = Field(None, exclude=True)
     scan_after_points: SkipJsonSchema[np.ndarray | None] = Field(None, exclude=True)
+    base_scan_ranges: SkipJsonSchema[np.ndarray | None] = Field(None, exclude=True)
 
     _robot: MobileManipulator | None = PrivateAttr(default=None)
     _base_dir: Path | None = PrivateAttr(default=None)
@@ -255,7 +262,26 @@ class TeachSession(BaseModel):
                     raise ValueError(f"{name}: {exc}") from None
         if self.scan_after_points is not None and self.scan_after is None:
             raise ValueError("scan_after_points: points given but no scan_after reference")
+        self._check_base_scans()
         return self
+
+    def _check_base_scans(self) -> None:
+        ref = self.base_scans
+        if ref is None:
+            if self.base_scan_ranges is not None:
+                raise ValueError("base_scan_ranges: ranges given but no base_scans reference")
+            return
+        if ref.file in {self.scan.file} | {c.file for c in self.captures.values()} or (
+            self.scan_after is not None and ref.file == self.scan_after.file
+        ):
+            raise ValueError(f"base_scans: file {ref.file!r} is used twice")
+        t = [s.t for s in self.log.samples]
+        ref.check_log(t[0], t[-1], self.log.period)
+        if self.base_scan_ranges is not None:
+            try:
+                self.base_scan_ranges = base_ranges_array(self.base_scan_ranges, ref)
+            except ValueError as exc:
+                raise ValueError(f"base_scan_ranges: {exc}") from None
 
     # ------------------------------------------------------------------ construction
 
@@ -276,10 +302,13 @@ class TeachSession(BaseModel):
         metadata: Mapping[str, Any] | None = None,
         scan_after_points: np.ndarray | None = None,
         scan_after_sample: int | None = None,
+        base_scans: BaseScansRef | None = None,
+        base_scan_ranges: np.ndarray | None = None,
     ) -> TeachSession:
         """A session with the standard file names (``before.png``, ``after.png``,
         ``scan.npy`` and, with ``scan_after_points``, ``scan_after.npy``); ``after_sample`` and
-        ``scan_after_sample`` default to the last sample.  Raises
+        ``scan_after_sample`` default to the last sample; ``base_scans`` (its ``file`` usually
+        ``base_scans.npy``) with ``base_scan_ranges`` (K, B) adds the base laser's scans.  Raises
         :class:`~imfurn.errors.InputError` when the parts do not fit together."""
         try:
             P = scan_points_array(scan_points)
@@ -319,11 +348,13 @@ class TeachSession(BaseModel):
                     file="scan_after.npy",
                     sample=n - 1 if scan_after_sample is None else scan_after_sample,
                 ),
+                base_scans=base_scans,
                 kind=kind,
                 metadata=meta,
                 images={"before": before, "after": after},
                 scan_points=P,
                 scan_after_points=P2,
+                base_scan_ranges=base_scan_ranges,
             )
         except ValidationError as exc:
             raise from_validation(exc, "TeachSession") from exc

@@ -33,7 +33,7 @@ __all__ = [
 
 FORMAT_NAME = "imfurn.session"
 """Value of ``format`` in every session manifest."""
-FORMAT_VERSION = "1.0"
+FORMAT_VERSION = "1.2"
 """Version written; readers accept every ``1.x``."""
 MANIFEST = "session.json"
 """File name of the manifest inside a bundle."""

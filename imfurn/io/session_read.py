@@ -23,6 +23,7 @@ from pydantic import ValidationError
 from imfurn._files import check_regular_file, image_size, npy_header, read_json
 from imfurn.camera import CameraIntrinsics
 from imfurn.errors import FormatError, ImfurnError
+from imfurn.io.session_base_scans import read_base_ranges
 from imfurn.io.session_checks import (
     check_joint_limits,
     check_joint_names,
@@ -84,6 +85,15 @@ def read_bundle(
                 "the scan must be a .npy or .ply file", source=src, field=f"{name}.file"
             )
         points[name] = _read_scan(spath, f"{name}.file")
+    base = session.base_scans
+    if base is not None:
+        if base.frame is not None and not robot.model.existFrame(base.frame):
+            raise FormatError(
+                f"frame {base.frame!r} is not in robot {robot.name!r}",
+                source=src,
+                field="base_scans.frame",
+            )
+        session.base_scan_ranges = read_base_ranges(folder / base.file, base)
     session.images = images
     session.scan_points = points["scan"]
     session.scan_after_points = points.get("scan_after")

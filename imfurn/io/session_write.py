@@ -175,6 +175,13 @@ def _write_files(session: TeachSession, text: str, tmp: Path, target: Path) -> N
         if session.scan_after_points is None:
             raise InputError("no points for the second scan", field="scan_after_points")
         _write_scan(tmp / session.scan_after.file, session.scan_after_points)
+    if session.base_scans is not None:
+        if session.base_scan_ranges is None:
+            raise InputError("no ranges for the base scans", field="base_scan_ranges")
+        with open(tmp / session.base_scans.file, "wb") as fh:
+            np.save(fh, session.base_scan_ranges.astype(np.float32), allow_pickle=False)
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 def _write_scan(spath: Path, points: np.ndarray) -> None:

@@ -86,14 +86,24 @@ def _closed_direction(analysis: TrackAnalysis, positions: Points3) -> Vec3 | Non
 
 
 def _uncertainty(
-    analysis: TrackAnalysis, positions: Points3, drift: HeadingDrift, T_furniture_teach: Pose
+    analysis: TrackAnalysis,
+    positions: Points3,
+    drift: HeadingDrift,
+    T_furniture_teach: Pose,
+    footprint_radius: float,
 ) -> ModelUncertainty:
     """The chosen fit's covariances (furniture frame), from its own inliers."""
     art = analysis.articulation
     best = next((c for c in analysis.candidates if c.articulation is art), None)
     inliers = None if best is None else best.inliers
     return model_uncertainty(
-        art, positions, analysis.phases.handle, inliers, drift, T_furniture_teach
+        art,
+        positions,
+        analysis.phases.handle,
+        inliers,
+        drift,
+        T_furniture_teach,
+        footprint_radius=footprint_radius,
     )
 
 
@@ -150,7 +160,8 @@ def build_model(
         "robot": session.log.robot,
         "odometry_fix": fix.provenance(),
     }
-    uncertainty = _uncertainty(analysis, positions, drift, T_furniture_teach)
+    radius = session.manipulator().footprint_radius
+    uncertainty = _uncertainty(analysis, positions, drift, T_furniture_teach, radius)
     try:
         model = IMModel(
             kind=art.kind,

@@ -30,9 +30,11 @@ __all__ = [
     "HeadingDrift",
     "OdometryNoise",
     "body_increments",
+    "condition_heading",
     "correct_heading",
     "heading_allowance",
     "integrate",
+    "slip_variance",
 ]
 
 
@@ -117,6 +119,19 @@ def _prior_terms(
     return cum, turn, slip, var_dist, var_turn
 
 
+def slip_variance(
+    odometry: FloatArray,
+    *,
+    holonomic: bool,
+    footprint_radius: float,
+    noise: OdometryNoise | None = None,
+) -> FloatArray:
+    """(N,) the heading variance (rad²) the slip noise has gathered by each sample: where the
+    heading's random walk goes fastest, fixes are needed most often."""
+    inc = body_increments(np.asarray(odometry, dtype=np.float64))
+    return _prior_terms(inc, holonomic, footprint_radius, noise or OdometryNoise())[2]
+
+
 def correct_heading(
     odometry: FloatArray,
     *,
@@ -148,6 +163,60 @@ def correct_heading(
     gain = c / s if s > 0 else np.zeros(len(odo))
     correction = gain * err
     variance = np.maximum(prior_var - gain * c, 0.0)
+    heading = odo[:, 2] + correction
+    return HeadingDrift(correction, variance, integrate(odo[0], inc, heading))
+
+
+def condition_heading(
+    odometry: FloatArray,
+    fixes: FloatArray,
+    *,
+    holonomic: bool,
+    footprint_radius: float,
+    noise: OdometryNoise | None = None,
+    reference: float = 0.0,
+) -> HeadingDrift:
+    """The heading drift of ``odometry`` (N, 3; the first sample exact) under the prior
+    ``noise``, conditioned on many fixes: ``fixes`` (K, 3) rows ``(position, error,
+    variance)``, each the heading error ``true - recorded`` at ``position`` (a fractional
+    sample index: a fix between two samples) measured relative to the error at ``reference``
+    (the position of the scan the others were matched to), with that variance (rad²).
+
+    The prior's terms are interpolated between samples; the posterior mean and variance are
+    those of the Gaussian conditioning of all the samples' errors on all the fixes."""
+    noise = noise or OdometryNoise()
+    odo = np.asarray(odometry, dtype=np.float64)
+    F = np.asarray(fixes, dtype=np.float64).reshape(-1, 3)
+    inc = body_increments(odo)
+    cum, turn, slip, var_dist, var_turn = _prior_terms(inc, holonomic, footprint_radius, noise)
+    idx = np.arange(len(odo), dtype=np.float64)
+    prior_var = var_dist * cum**2 + var_turn * turn**2 + slip
+    if not len(F):
+        return HeadingDrift(np.zeros(len(odo)), prior_var, odo.copy())
+
+    def terms(p: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        p = np.atleast_1d(p)
+        return np.interp(p, idx, cum), np.interp(p, idx, turn), np.interp(p, idx, slip)
+
+    def cov(p: FloatArray, q: FloatArray) -> FloatArray:
+        # the slip noise is a random walk: its covariance is the variance gathered by the
+        # earlier of the two positions
+        cp, tp, sp = terms(p)
+        cq, tq, sq = terms(q)
+        return (
+            var_dist * np.outer(cp, cq)
+            + var_turn * np.outer(tp, tq)
+            + np.minimum(sp[:, None], sq[None, :])
+        )
+
+    pos, err, var = F[:, 0], F[:, 1], F[:, 2]
+    r = np.array([reference])
+    # y_k = e(pos_k) - e(reference) + noise_k
+    c_ey = cov(idx, pos) - cov(idx, r)
+    c_yy = cov(pos, pos) - cov(pos, r) - cov(r, pos) + cov(r, r) + np.diag(var)
+    gain = np.linalg.solve(c_yy, c_ey.T).T
+    correction = gain @ err
+    variance = np.maximum(prior_var - np.einsum("ik,ik->i", gain, c_ey), 0.0)
     heading = odo[:, 2] + correction
     return HeadingDrift(correction, variance, integrate(odo[0], inc, heading))
 

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from imfurn._types import FloatArray
+from imfurn.model.base_odometry import BaseScanFix, base_scan_odometry
 from imfurn.model.drift import HeadingDrift, OdometryNoise, correct_heading, heading_allowance
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -122,9 +123,15 @@ def register_scans(session: TeachSession, prior: HeadingDrift) -> ScanFix:
 
 def corrected_odometry(
     session: TeachSession, noise: OdometryNoise | None = None
-) -> tuple[HeadingDrift, ScanFix]:
-    """The session's odometry with its heading corrected by the second scan (when there is one
-    and it agrees), the heading variance left at each sample, and the fix itself."""
+) -> tuple[HeadingDrift, ScanFix | BaseScanFix]:
+    """The session's odometry with its heading corrected — by the base laser's scans during
+    teaching when the session has them and they match (:mod:`imfurn.model.base_odometry`),
+    else by the second scan when there is one and it agrees — the heading variance left at
+    each sample, and the fix itself."""
+    if session.base_scans is not None and session.base_scan_ranges is not None:
+        drift, base_fix = base_scan_odometry(session, noise)
+        if base_fix.applied or session.scan_after is None:
+            return drift, base_fix
     robot = session.manipulator()
     odo = session.odometry()
     kw = {"holonomic": robot.drive.holonomic, "footprint_radius": robot.footprint_radius}

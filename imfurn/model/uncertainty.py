@@ -12,7 +12,9 @@ optimum, ``s² (JᵀJ)⁻¹``, with ``s²`` from the residuals and widened by ``
 for their lag-one correlation ``ρ`` (a hand's wobble spans several samples, so the samples
 are not independent).  The drift part: a heading error ``δ`` rotates everything the base
 carried about the base, so a point ``L`` metres from the base moves ``δ L`` across; the wheel
-scale leaves a position error that grows with the distance driven.
+scale leaves a position error that grows with the distance driven, and while the hand
+handles the furniture, one that grows with the base's displacement there (the taught track
+bends by it: the axis turns by the share across it over the stroke).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from imfurn._types import FloatArray, Points3, Pose
 from imfurn.geometry import invert, unit
-from imfurn.model.drift import HeadingDrift, OdometryNoise
+from imfurn.model.drift import HeadingDrift, OdometryNoise, body_increments
 from imfurn.models import Articulation
 from imfurn.models.uncertainty import ModelUncertainty
 
@@ -84,6 +86,33 @@ def _across(direction: FloatArray, up: FloatArray) -> FloatArray:
     return unit(np.cross(up, h)) if np.linalg.norm(h) > 1e-9 else np.zeros(3)
 
 
+def _handling_drift(
+    odo: FloatArray, s: int, e: int, noise: OdometryNoise, track: float
+) -> tuple[FloatArray, float]:
+    """The base's displacement over the handling (3,) and the variance (m², per horizontal
+    direction) of the slip noise it gathered there: the wheels' common scale error moves the
+    base by ``wheel_scale`` times its displacement, each wheel's slip by half its share of
+    that wheel's travel in each step (turning on the spot included: ``track`` m wide)."""
+    disp = np.zeros(3)
+    if e - s < 2:
+        return disp, 0.0
+    disp[:2] = odo[e - 1, :2] - odo[s, :2]
+    inc = body_increments(odo[s:e])
+    wheel = np.abs(inc[:, 0]) + 0.5 * track * np.abs(inc[:, 2])
+    slip = noise.slip**2 + noise.slip_events * noise.slip_event_size**2
+    return disp, 0.5 * slip * float(np.sum(wheel**2))
+
+
+def _position_variance(
+    odo: FloatArray, mid: int, driven: float, noise: OdometryNoise, track: float
+) -> float:
+    """The base's position variance (m², per horizontal direction) at sample ``mid``: the
+    wheels' scale over the distance driven, their slip (turns on the spot included), and the
+    encoders' share."""
+    slip = _handling_drift(odo, 0, mid + 1, noise, track)[1]
+    return (noise.wheel_scale * driven) ** 2 + slip + (0.5e-3) ** 2
+
+
 def model_uncertainty(
     art: Articulation,
     positions: Points3,
@@ -92,9 +121,11 @@ def model_uncertainty(
     drift: HeadingDrift,
     T_furniture_teach: Pose,
     noise: OdometryNoise | None = None,
+    footprint_radius: float = 0.3,
 ) -> ModelUncertainty:
     """The covariances of ``art`` (teach frame) fitted to ``positions[handle]`` (see the
-    module docstring), expressed in the furniture frame."""
+    module docstring), expressed in the furniture frame; ``footprint_radius`` (m) of the base
+    gives its track width unless ``noise`` states one."""
     noise = noise or OdometryNoise()
     s, e = handle
     P = positions[s:e]
@@ -107,7 +138,8 @@ def model_uncertainty(
     mid = (s + e) // 2
     heading_var = float(np.mean(drift.variance[s:e])) if e > s else 0.0
     driven = float(np.sum(np.linalg.norm(np.diff(odo[: mid + 1, :2], axis=0), axis=1)))
-    pos_var = (noise.wheel_scale * driven) ** 2 + (0.5e-3) ** 2  # plus the encoders' share
+    track = noise.track_width or 1.4 * footprint_radius
+    pos_var = _position_variance(odo, mid, driven, noise, track)
     base = np.append(odo[mid, :2], 0.0)
     grasp = invert(T_furniture_teach)[:3, 3]  # the model's grasp: the furniture frame's origin
     lever_g = grasp - base
@@ -116,10 +148,17 @@ def model_uncertainty(
     grasp_cov = heading_var * np.linalg.norm(lever_g) ** 2 * np.outer(n_g, n_g)
     grasp_cov += pos_var * (np.eye(3) - np.outer(up, up))
     out: dict = {}
+    # the base's position drift during the handling bends the taught track: the wheels'
+    # common scale error by its displacement there, the slip by its steps
+    disp, slip_var = _handling_drift(odo, s, e, noise, track)
     if art.joint_type == "prismatic":
         cov, rms = _gauss_newton_cov(lambda t: _line_residuals(t, P, a, o, B), 4, len(P))
         axis_cov = cov[:2, :2].copy()
         axis_cov[0, 0] += heading_var  # the drift turns the line about up
+        stroke = float(np.ptp(P @ a)) if len(P) > 1 else 0.0
+        if stroke > 1e-3:  # the drift across the axis over the stroke turns it
+            across = (noise.wheel_scale * float(disp @ B[0])) ** 2 + slip_var
+            axis_cov[0, 0] += across / stroke**2
         out["axis"] = axis_cov
         u, w = B
         along = rms**2 / max(len(P), 1)
@@ -135,6 +174,8 @@ def model_uncertainty(
         n_h = _across(lever_h, up)
         drift_h = heading_var * np.linalg.norm(lever_h) ** 2 * np.outer(n_h, n_h)
         drift_h += pos_var * (np.eye(3) - np.outer(up, up))
+        bend = (noise.wheel_scale * float(np.linalg.norm(disp))) ** 2 + slip_var
+        drift_h += bend * (np.eye(3) - np.outer(up, up))
         out["hinge"] = cov[:2, :2] + Bm @ drift_h @ Bm.T
         out["hinge_basis"] = Bm @ R.T
         out["radius"] = float(cov[2, 2])

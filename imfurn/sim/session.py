@@ -26,6 +26,7 @@ from imfurn.limits import MAX_SEED
 from imfurn.models import Articulation, BoardGeometry, KindInfo, TeachLog
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
+from imfurn.sim.base_scans import bundle_base_scans
 from imfurn.sim.furniture import Furniture, FurnitureSpec
 from imfurn.sim.sensors import (
     Camera,
@@ -523,6 +524,7 @@ def simulate_session(
     render: RenderSettings | None = None,
     style: TeacherStyle | None = None,
     second_scan: bool = True,
+    base_scans: bool = False,
 ) -> tuple[TeachSession, SimTruth]:
     """Simulate one whole teaching session of a piece of furniture of ``kind``.
 
@@ -532,7 +534,9 @@ def simulate_session(
     :func:`random_furniture`), ``variant`` the kind's variant (default: random, or the first
     one for a given furniture), ``opening`` the joint coordinate to open to (m or rad; default
     45–85 % of the joint range), ``second_scan`` whether the laser scans again where teaching
-    ended (``scan_after``; without it the model keeps the odometry as recorded).  The same
+    ended (``scan_after``; without it the model keeps the odometry as recorded),
+    ``base_scans`` whether the base laser scans level at every sample while the person leads
+    the robot (:mod:`imfurn.sim.base_scans`; its own generator from ``seed``).  The same
     ``seed`` gives the same session.
 
     Returns the :class:`~imfurn.io.session.TeachSession` (what the robot recorded: log,
@@ -550,6 +554,7 @@ def simulate_session(
     taught = _Job(kind, furniture, variant, opening, style, reg, info, rng, model, ref, k).teach()
     cap = _capture(model, taught, k, render, rng, second_scan)
     log, variant_used = taught.log, taught.board.variant
+    base = bundle_base_scans(model, taught.furniture, taught.teach, log, seed) if base_scans else {}
     session = TeachSession.create(
         log=log,
         camera=k,
@@ -562,6 +567,7 @@ def simulate_session(
         scan_after_points=None if cap.scan_after is None else cap.scan_after.points_grid,
         robot_spec=embed,
         kind=kind,
+        **base,
         metadata={
             "simulated": True,
             "seed": int(seed),
