@@ -12,11 +12,16 @@ depth image (``rgb-d``) and with that depth plus 1.5 mm of Gaussian noise per pi
 (``rgb-d noisy``).
 
     python bench/bench_resense.py [--n 30] [--seed 0] [--robot bundled|tiago] [--kinds ...]
-                                  [--look pregrasp|start] [--standoff 0.12] [-v]
+                                  [--look pregrasp|start] [--standoff 0.12] [--others 2] [-v]
 
 ``--look start`` takes the image where the teaching started instead (the arm at rest, the base
 facing the furniture): for a robot whose fixed camera does not see the board from the
 pre-grasp pose (TIAGo's head is locked in its spec).
+
+``--others k`` also shows each model, from the same pose, the ``k`` pieces of furniture of the
+kind's previous sessions moved to where this one stands (their furniture frame on this one's:
+another board, handle, size, colour and grain at the predicted place) and counts the wrong
+boards accepted per mode.
 
 Columns (grasp error: the model's grasp placed by T_world_furniture, its distance from the
 true handle's grasp line as the execution check measures it, ``_close_on_handle``):
@@ -49,7 +54,7 @@ from imfurn.geometry import make_pose  # noqa: E402
 from imfurn.model.build import build_model  # noqa: E402
 from imfurn.perception.relocate import relocate_board  # noqa: E402
 from imfurn.robot import MobileManipulator  # noqa: E402
-from imfurn.sim import Unreachable, simulate_session  # noqa: E402
+from imfurn.sim import Furniture, Unreachable, simulate_session  # noqa: E402
 from imfurn.sim.execute import _close_on_handle  # noqa: E402
 from imfurn.sim.look import camera_view  # noqa: E402
 from imfurn.sim.scenes import scene_from_session  # noqa: E402
@@ -71,6 +76,9 @@ class Row:
     reason: dict[str, str | None] = field(default_factory=dict)
     ms: dict[str, float] = field(default_factory=dict)
     score: dict[str, float] = field(default_factory=dict)
+    wrong: dict[str, int] = field(default_factory=dict)  # other furniture accepted, per mode
+    shown: int = 0  # other furniture shown
+    wrong_ecc: list[float] = field(default_factory=list)  # their patch ECC (colour image)
 
 
 def pre_grasp(robot: MobileManipulator, T_world_hand: np.ndarray, q0: np.ndarray, d: float):  # noqa: ANN201
@@ -84,8 +92,36 @@ def pre_grasp(robot: MobileManipulator, T_world_hand: np.ndarray, q0: np.ndarray
     return None
 
 
-def one(kind: str, seed: int, robot: MobileManipulator, standoff: float, look: str) -> Row | str:
-    """The relocation of one session, or why the session does not count."""
+def _depth(mode: str, depth: np.ndarray, seed: int) -> np.ndarray | None:
+    """The depth image a mode uses (None: the image alone)."""
+    if mode == "image":
+        return None
+    if mode == "rgb-d noisy":
+        return depth + np.random.default_rng([seed, 9]).normal(0.0, DEPTH_NOISE, depth.shape)
+    return depth
+
+
+def _moved_here(other: Furniture, here: Furniture) -> Furniture:
+    """``other`` with its furniture frame where ``here`` has its own (world)."""
+    spec = other.spec.model_copy(
+        update={
+            "pose": here.spec.pose,
+            "board_height_above_floor": here.spec.board_height_above_floor,
+        }
+    )
+    return Furniture(spec, other.motion)
+
+
+def one(
+    kind: str,
+    seed: int,
+    robot: MobileManipulator,
+    standoff: float,
+    look: str,
+    others: list[Furniture] | tuple[()] = (),
+) -> tuple[Row, Furniture] | str:
+    """The relocation of one session (and the true furniture), or why the session does not
+    count; ``others``: furniture to show the model at this one's place instead."""
     try:
         session, truth = simulate_session(kind, seed=seed, robot=robot)
     except Unreachable:
@@ -109,16 +145,24 @@ def one(kind: str, seed: int, robot: MobileManipulator, standoff: float, look: s
     furn = truth.furniture
     row = Row(seed, _close_on_handle(furn, T_wf @ T_fh, None).offset)
     for mode in MODES:
-        depth = None if mode == "image" else view.depth
-        if mode == "rgb-d noisy":
-            noise = np.random.default_rng([seed, 9]).normal(0.0, DEPTH_NOISE, depth.shape)
-            depth = depth + noise
+        depth = _depth(mode, view.depth, seed)
         t = time.perf_counter()
         r = relocate_board(model, view.image, view.intrinsics, view.T_world_camera, T_wf, depth)
         row.ms[mode] = 1e3 * (time.perf_counter() - t)
         row.after[mode] = _close_on_handle(furn, r.T_world_furniture @ T_fh, None).offset
         row.ok[mode], row.reason[mode], row.score[mode] = r.ok, r.reason, r.score
-    return row
+    for k, other in enumerate(others):
+        there = _moved_here(other, furn)
+        rng = np.random.default_rng([seed, 11, k])
+        v = camera_view(robot, q, there, lighting=light, rng=rng)
+        row.shown += 1
+        for mode in MODES:
+            depth = _depth(mode, v.depth, seed)
+            r = relocate_board(model, v.image, v.intrinsics, v.T_world_camera, T_wf, depth)
+            row.wrong[mode] = row.wrong.get(mode, 0) + int(r.ok)
+            if mode == "image":
+                row.wrong_ecc.append(r.score)
+    return row, furn
 
 
 def _mm(v: list[float]) -> str:
@@ -126,6 +170,14 @@ def _mm(v: list[float]) -> str:
         return "-"
     a = 1e3 * np.asarray(v)
     return f"{np.median(a):.1f} / {np.percentile(a, 95):.1f} / {a.max():.1f}"
+
+
+def _spread(v: list[float]) -> str:
+    """Median / 5th percentile / largest of the finite values (ECC)."""
+    a = np.asarray([x for x in v if np.isfinite(x)])
+    if a.size == 0:
+        return "-"
+    return f"{np.median(a):.2f} (p5 {np.percentile(a, 5):.2f}, max {a.max():.2f})"
 
 
 def table(results: dict[str, list[Row]], skipped: dict[str, collections.Counter]) -> str:
@@ -155,6 +207,14 @@ def table(results: dict[str, list[Row]], skipped: dict[str, collections.Counter]
                 f"* {kind}, not counted: "
                 + "; ".join(f"{n}x {w}" for w, n in skipped[kind].most_common())
             )
+        shown = sum(r.shown for r in rows)
+        if shown:
+            lines.append(
+                f"* {kind}, other furniture at the predicted place, accepted of {shown}: "
+                + ", ".join(f"{m} {sum(r.wrong.get(m, 0) for r in rows)}" for m in MODES)
+                + f"; their ECC {_spread([e for r in rows for e in r.wrong_ecc])}, the true "
+                f"board's {_spread([r.score['image'] for r in rows])}"
+            )
     return "\n".join(lines)
 
 
@@ -171,6 +231,12 @@ def main() -> None:
         choices=("pregrasp", "start"),
         help="where the camera looks from: the pre-grasp pose, or where the teaching started",
     )
+    ap.add_argument(
+        "--others",
+        type=int,
+        default=0,
+        help="also show each model this many other pieces of furniture at its place",
+    )
     ap.add_argument("-v", "--verbose", action="store_true", help="one line per session")
     args = ap.parse_args()
     robot = load_robot(args.robot)
@@ -178,11 +244,15 @@ def main() -> None:
     skipped: dict[str, collections.Counter] = {}
     for kind in args.kinds.split(","):
         results[kind], skipped[kind] = [], collections.Counter()
+        seen: list[Furniture] = []  # the kind's true furniture so far
         for s in range(args.seed, args.seed + args.n):
-            got = one(kind, s, robot, args.standoff, args.look)
-            if isinstance(got, str):
-                skipped[kind][got] += 1
+            shown = seen[-args.others :] if args.others > 0 else []
+            found = one(kind, s, robot, args.standoff, args.look, shown)
+            if isinstance(found, str):
+                skipped[kind][found] += 1
                 continue
+            got, furniture = found
+            seen.append(furniture)
             results[kind].append(got)
             if args.verbose:
                 print(
@@ -191,6 +261,12 @@ def main() -> None:
                         f"{m} {got.after[m] * 1e3:.1f} mm ok={got.ok[m]} ecc={got.score[m]:.2f}"
                         f" {got.reason[m] or ''}"
                         for m in MODES
+                    )
+                    + (
+                        f"; other furniture accepted {got.wrong}, ECC "
+                        + ", ".join(f"{e:.2f}" for e in got.wrong_ecc)
+                        if got.shown
+                        else ""
                     ),
                     file=sys.stderr,
                     flush=True,

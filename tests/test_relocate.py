@@ -81,6 +81,22 @@ def test_a_known_shift_and_turn_are_recovered(case, use_depth: bool) -> None:
     assert r.corners_px is not None and r.corners_px.shape == (4, 2)
 
 
+@pytest.mark.parametrize("use_depth", [False, True], ids=["image", "rgb-d"])
+def test_an_oblique_close_view_is_found(case, use_depth: bool) -> None:
+    """From 30 cm beside the handle (as from a pre-grasp pose) the handle covers the board
+    far from its footprint, the headlight shades the board across and the seam beside it
+    enters the rectified rim: the plain board is still found (each of these once brought
+    its ECC under 0.3) and, with depth, the grasp put back on the handle."""
+    sc, model, _, _ = case
+    g = sc.T_F_furniture[:3, 3]
+    image, depth, T_wc = _view(sc.furniture, g + np.array([0.3, -0.25, 0.1]), g, 2)
+    prior = _shifted(sc, 0.006, -0.016, 0.0)
+    r = relocate_board(model, image, K, T_wc, prior, depth if use_depth else None)
+    assert r.ok, r.reason
+    assert r.score > 0.5
+    assert _error(sc, model, r.T_world_furniture) < (0.002 if use_depth else 0.004)
+
+
 def test_the_grasp_moves_onto_the_handle_seen_in_depth(case) -> None:
     """A model whose grasp is 8 mm off the handle on the board: depth puts it back."""
     sc, model, image, (depth, T_wc) = case

@@ -98,17 +98,21 @@ def _same_colour(
 
 
 def _match(p: Prior) -> tuple[ImageMatch, np.ndarray, np.ndarray] | tuple[str, ImageMatch | None]:
-    """The board found in the image (the match, the grey patch, its mask) or why not."""
+    """The board found in the image (the match, the grey patch, its mask) or why not: the
+    best alignment that passes the checks, else the best one's reason."""
     colour = decode_patch(str(p.model.board.appearance_png))
     patch = cv2.cvtColor(colour, cv2.COLOR_BGR2GRAY)
-    mask = handle_mask(p.model, patch)
+    mask = handle_mask(p.model, patch, p)
     C = np.asarray(p.model.board.corners)
     search = SEARCH / (np.linalg.norm(C[1] - C[0]) / (patch.shape[1] - 1))
-    m = match_board(patch, mask, p.gray, edge_field(p.image), p.predicted, search)
-    if m is None:
+    found = match_board(patch, mask, p.gray, edge_field(p.image), p.predicted, search)
+    if not found:
         return "too little of the board's contour is in the image", None
-    why = _found(m) or _same_colour(colour, mask, p.image, m)
-    return (why, m) if why is not None else (m, patch, mask)
+    reasons = [_found(m) or _same_colour(colour, mask, p.image, m) for m in found]
+    for m, why in zip(found, reasons, strict=True):
+        if why is None:
+            return m, patch, mask
+    return reasons[0], found[0]
 
 
 def relocate_board(

@@ -7,7 +7,10 @@ predicts them in the new image ``(4, 2)`` (pixels, x right, y down) and the new 
 the board's corners in the new image after a coarse search of the contour on the image's
 oriented edges (:func:`~.chamfer.search_contours`) and an ECC alignment of the patch
 (homography, ``cv2.findTransformECC``), with the patch's correlation and the contour's edge
-match.  Frames: image pixels and patch pixels only.
+match.  The correlation counts only the board both views show alike: the caller's mask (the
+handle), the board's rim (:func:`_off_rim`) and, once the lighting's smooth falloff is taken
+from both, the pixels far off it (:func:`_flattened`: shadows, seams) are left out.  Frames:
+image pixels and patch pixels only.
 """
 
 from __future__ import annotations
@@ -35,6 +38,10 @@ BLUR = 1.5  # px (patch): both images are smoothed this much first (noise, alias
 MAX_ECC_SHIFT = 1.5  # patch px: ECC may move the contour's alignment this far
 MAX_HOMOGRAPHY_MOVE = 0.03  # the full homography may move a corner this much of the board
 MIN_SIDE_IN_VIEW = 0.3  # a side with less of it in the image does not count in the edge match
+RIM_PX = 4.0  # image px: the board's rim left out of the correlation (contour error, gap, bevel)
+OUTLIER_SIGMAS = 3.5  # robust deviations off the board's shading that mark a shadow or seam
+OUTLIER_MIN = 0.08  # ... and at least this share of the board's mean brightness
+RIM_PATCH = 0.04  # the same in the patch, a share of each side (the teaching view's rim)
 
 
 @dataclass(frozen=True)
@@ -160,6 +167,58 @@ def _smooth(img: np.ndarray) -> np.ndarray:
     return cv2.GaussianBlur(out, (0, 0), BLUR) if BLUR > 0 else out
 
 
+def _flattened(img: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``img`` (patch pixels, float32) less its shading, and the uint8 mask of the pixels
+    where ``valid`` is set that are near that shading.  The shading is a plane fitted over
+    ``valid``: the lighting's smooth falloff across the board, which differs between views
+    (the headlight's distance, the key light's angle) and which a correlation invariant only
+    to gain and offset takes for the board's pattern.  Left out are the pixels more than
+    :data:`OUTLIER_SIGMAS` robust deviations (and :data:`OUTLIER_MIN` of the mean) off it:
+    what the two views do not share -- a shadow cast by the handle (it moves with the light),
+    the handle where its mask misses it, a seam of the gap.  A textured board's own pattern
+    is its spread and stays."""
+    h, w = img.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    sel = valid.ravel() > 0
+    A = np.c_[np.ones(h * w), xx.ravel() / w, yy.ravel() / h]
+    v = img.ravel().astype(np.float64)
+    keep = sel.copy()
+    r = v - float(np.mean(v[sel]))
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(A[keep], v[keep], rcond=None)
+        r = v - A @ coef
+        mad = 1.4826 * float(np.median(np.abs(r[keep])))
+        tol = max(OUTLIER_SIGMAS * mad, OUTLIER_MIN * float(np.mean(v[sel])))
+        keep = sel & (np.abs(r) <= tol)
+    flat = r.reshape(h, w).astype(np.float32)
+    return flat, (keep.reshape(h, w) * 255).astype(np.uint8)
+
+
+def _off_rim(H: FloatArray, image_shape: tuple[int, ...], size: tuple[int, int]) -> np.ndarray:
+    """uint8 mask of the patch (``size`` = (w, h)), 0 on the board's rim: within
+    :data:`RIM_PX` image pixels of the board's quadrangle as ``H`` (patch px -> image px)
+    puts it, or within :data:`RIM_PATCH` of a side in the patch.  There the image shows the
+    gap, the carcass or the room beside the board as soon as the alignment is a few pixels
+    off -- in an oblique view a few image pixels are many patch pixels, and that bright or
+    dark seam outweighs a plain board's grain in the correlation."""
+    w, h = size
+    pc = patch_corners(np.zeros((h, w), np.uint8)).reshape(-1, 1, 2)
+    quad = cv2.perspectiveTransform(pc, H).reshape(-1, 2)
+    lo = np.floor(quad.min(axis=0)).astype(int) - 2
+    hi = np.ceil(quad.max(axis=0)).astype(int) + 3
+    if not np.all(np.isfinite(quad)) or np.any(hi - lo > 8 * max(image_shape[:2])):
+        return np.full((h, w), 255, np.uint8)
+    region = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), np.uint8)
+    cv2.fillConvexPoly(region, np.round(quad - lo).astype(np.int32), 255)
+    far = (cv2.distanceTransform(region, cv2.DIST_L2, 3) > RIM_PX).astype(np.uint8) * 255
+    shift = np.array([[1.0, 0.0, -lo[0]], [0.0, 1.0, -lo[1]], [0.0, 0.0, 1.0]])
+    flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+    out = cv2.warpPerspective(far, shift @ H, (w, h), flags=flags, borderValue=0)
+    mx, my = round(RIM_PATCH * w), round(RIM_PATCH * h)
+    out[:my], out[h - my :], out[:, :mx], out[:, w - mx :] = 0, 0, 0, 0
+    return out
+
+
 def _refine(
     patch: np.ndarray, mask: np.ndarray, gray: np.ndarray, H0: FloatArray, max_shift: float
 ) -> tuple[FloatArray, float]:
@@ -173,11 +232,15 @@ def _refine(
     inv = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
     inside = cv2.warpPerspective(np.full(gray.shape, 255, np.uint8), H0, (w, h), flags=inv)
     valid = cv2.bitwise_and(cv2.erode(inside, np.ones((5, 5), np.uint8)), mask)
+    valid = cv2.bitwise_and(valid, _off_rim(H0, gray.shape, (w, h)))
     if cv2.countNonZero(valid) < 0.2 * w * h:
         return H0, float("nan")
     fill = float(rect[inside > 0].mean())
-    img = _smooth(np.where(inside > 0, rect, fill))
-    tpl = _smooth(patch)
+    img, typical_img = _flattened(_smooth(np.where(inside > 0, rect, fill)), valid)
+    tpl, typical_tpl = _flattened(_smooth(patch), valid)
+    valid = cv2.bitwise_and(valid, cv2.bitwise_and(typical_tpl, typical_img))
+    if cv2.countNonZero(valid) < 0.2 * w * h:
+        return H0, float("nan")
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, ECC_ITERATIONS, ECC_EPS)
     W = np.eye(2, 3, dtype=np.float32)
     try:
@@ -189,7 +252,7 @@ def _refine(
         H = H0 @ _shift((float(W[0, 2]), float(W[1, 2])))
     H = H / H[2, 2]
     rect = _rectified(gray, H, (w, h))
-    img = _smooth(np.where(inside > 0, rect, fill))
+    img = _flattened(_smooth(np.where(inside > 0, rect, fill)), valid)[0]
     cc = float(cv2.computeECC(tpl, img, valid))
     if cv2.countNonZero(inside) < 0.98 * w * h:
         return H, cc
@@ -197,7 +260,8 @@ def _refine(
     Hh = _homography(patch, mask, gray, H)
     if Hh is not None:
         rect = _rectified(gray, Hh, (w, h))
-        cch = float(cv2.computeECC(tpl, _smooth(np.where(inside > 0, rect, fill)), valid))
+        flat = _flattened(_smooth(np.where(inside > 0, rect, fill)), valid)[0]
+        cch = float(cv2.computeECC(tpl, flat, valid))
         if cch > cc:
             H, cc = Hh, cch
     return H / H[2, 2], cc
@@ -235,28 +299,30 @@ def match_board(
     ef: EdgeField,
     predicted: Points2,
     search: float,
-) -> ImageMatch | None:
+) -> list[ImageMatch]:
     """Find the board in the new image near its ``predicted`` corners (input px): two
     alignments, the contour searched on the oriented edges ``ef`` then the patch's ECC
     shift within :data:`MAX_ECC_SHIFT` patch px, and the patch's ECC shift from the
-    prediction within ``search`` patch px; the one of higher ECC correlation plus edge match
-    is kept.  ``mask`` (uint8, patch-sized, 0: ignore, e.g. the handle and its shadow) is
-    where the grey ``patch`` counts.  None when too little of the contour is in the image."""
+    prediction within ``search`` patch px; returned best first by ECC correlation plus edge
+    match (the caller keeps the first it accepts: a slide along the grain may correlate
+    better yet leave the board's contour).  ``mask`` (uint8, patch-sized, 0: ignore, e.g. the
+    handle and its shadow) is where the grey ``patch`` counts.  Empty when too little of the
+    contour is in the image."""
     pc = patch_corners(patch).astype(np.float32)
     starts = [(np.asarray(predicted, dtype=np.float64), search)]
     coarse = _coarse(ef, predicted)
     if coarse is not None:
         starts.append((coarse, MAX_ECC_SHIFT))
-    best: ImageMatch | None = None
+    found: list[ImageMatch] = []
     for start, shift in starts:
         H0 = cv2.getPerspectiveTransform(pc, start.astype(np.float32)).astype(np.float64)
         H, cc = _refine(patch, mask, gray, H0, shift)
         ph = np.c_[pc, np.ones(4)] @ H.T
         corners = ph[:, :2] / ph[:, 2:3]
         m = ImageMatch(corners, H, cc, edge_match(ef, corners), start)
-        if best is None or _total(m) > _total(best):
-            best = m
-    return best if best is not None and best.edge > 0 else None
+        if m.edge > 0:
+            found.append(m)
+    return sorted(found, key=_total, reverse=True)
 
 
 def _total(m: ImageMatch) -> float:

@@ -22,6 +22,7 @@ from imfurn.models import IMModel
 from imfurn.perception.image import as_uint8_image
 
 __all__ = [
+    "HANDLE_DEPTH_MARGIN",
     "HANDLE_MASK",
     "MIN_BOARD_PX",
     "MIN_IN_VIEW",
@@ -36,6 +37,7 @@ MIN_IN_VIEW = 0.4  # the fraction of the predicted board that must be in the ima
 MIN_BOARD_PX = 40.0  # px: the predicted board's shorter side must be at least this long
 DEPTH_MEDIAN = 5  # px: the depth image's median filter
 HANDLE_MASK = (0.09, 0.045, 0.08)  # m: masked round the grasp: along, across, below (shadow)
+HANDLE_DEPTH_MARGIN = 0.01  # m: the handle's box reaches this far beyond the grasp point
 
 
 @dataclass(frozen=True)
@@ -151,16 +153,44 @@ def unseen(p: Prior) -> str | None:
     return None
 
 
-def handle_mask(model: IMModel, patch: np.ndarray) -> np.ndarray:
-    """uint8 mask of the patch, 0 over the handle and the shadow below it (the grasp's
-    neighbourhood: it stands off the board, so it moves against it between views)."""
+def _handle_frame(model: IMModel) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    """The handle's place on the board (furniture frame): the board's point under the grasp,
+    the bar's direction and the direction across it (both in the board's plane), the board's
+    outward normal and how far the grasp stands off the board along it (m)."""
+    C = np.asarray(model.board.corners, dtype=np.float64)
+    T = np.asarray(model.grasp.T_furniture_hand, dtype=np.float64)
+    g = T[:3, 3]
+    n = np.cross(C[1] - C[0], C[3] - C[0])
+    n /= np.linalg.norm(n)
+    off = float((g - C.mean(axis=0)) @ n)
+    if off < 0:  # the normal out of the board, towards the handle
+        n, off = -n, -off
+    bar = T[:3, 1] - (T[:3, 1] @ n) * n  # fingers close across it
+    if np.linalg.norm(bar) < 1e-6:
+        bar = C[1] - C[0]
+    bar /= np.linalg.norm(bar)
+    return g - off * n, bar, np.cross(n, bar), n, off
+
+
+def handle_mask(model: IMModel, patch: np.ndarray, p: Prior | None = None) -> np.ndarray:
+    """uint8 mask of the patch, 0 where the handle may hide the board (the grasp's
+    neighbourhood: it stands off the board, so it moves against it between views).
+
+    Always masked: the handle's footprint and the shadow below it, :data:`HANDLE_MASK` round
+    the board's point under the grasp (as the teaching's near-frontal view shows it in the
+    patch).  With ``p`` also where the new view shows the handle: the box from the board's
+    plane to :data:`HANDLE_DEPTH_MARGIN` beyond the grasp's stand-off, projected into the
+    image at the prior's pose and mapped onto the patch through the board's predicted
+    quadrangle.  Seen obliquely from close by (the pre-grasp pose), a handle 3-6 cm off the
+    board covers parts of it far from its footprint, and that dark bar and its edges weigh
+    more in the ECC correlation than the faint grain of a plain board.
+    """
     C = np.asarray(model.board.corners)
-    g = np.asarray(model.grasp.T_furniture_hand)[:3, 3]
     h, w = patch.shape[:2]
     e1, e2 = C[1] - C[0], C[3] - C[0]  # along the width (patch x), down (patch y)
-    s1, s2 = (g - C[0]) @ e1 / (e1 @ e1), (g - C[0]) @ e2 / (e2 @ e2)
     W, Hh = np.linalg.norm(e1), np.linalg.norm(e2)
-    bar = np.asarray(model.grasp.T_furniture_hand)[:3, 1]  # fingers close across it
+    foot, bar, across, n, off = _handle_frame(model)
+    s1, s2 = (foot - C[0]) @ e1 / (e1 @ e1), (foot - C[0]) @ e2 / (e2 @ e2)
     along_width = abs(bar @ e1) / W > abs(bar @ e2) / Hh
     a, c, below = HANDLE_MASK
     dx, dy = (a, c) if along_width else (c, a)
@@ -168,9 +198,45 @@ def handle_mask(model: IMModel, patch: np.ndarray) -> np.ndarray:
     y0, y1 = (s2 - dy / Hh) * (h - 1), (s2 + (dy + below) / Hh) * (h - 1)
     mask = np.full((h, w), 255, np.uint8)
     cv2.rectangle(mask, (round(x0), round(y0)), (round(x1), round(y1)), 0, -1)
+    if p is not None:
+        hull = _handle_in_view(p, (foot, bar, across, n, off), (a, c), (w, h))
+        if hull is not None:
+            cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 0)
     if (mask > 0).mean() < 0.3:  # a small board: keep what is left of it
         mask[:] = 255
     return mask
+
+
+def _handle_in_view(
+    p: Prior,
+    frame: tuple[FloatArray, FloatArray, FloatArray, FloatArray, float],
+    half: tuple[float, float],
+    size: tuple[int, int],
+) -> FloatArray | None:
+    """The handle's box as the prior's view shows it, in patch pixels (a convex polygon), or
+    None when it is not in front of the camera."""
+    foot, bar, across, n, off = frame
+    m = HANDLE_DEPTH_MARGIN
+    box = np.array(
+        [
+            foot + s * half[0] * bar + t * half[1] * across + d * n
+            for s in (-1, 1)
+            for t in (-1, 1)
+            for d in (0.0, off + m)
+        ]
+    )
+    X = transform_points(p.T_camera_furniture, box)
+    if np.any(X[:, 2] <= 0.05):
+        return None
+    uv = project(X, p.K).astype(np.float32)
+    w, h = size
+    pc = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], np.float32)
+    H = cv2.getPerspectiveTransform(pc, p.predicted.astype(np.float32))
+    hull = cv2.convexHull(uv).reshape(-1, 1, 2)
+    try:
+        return cv2.perspectiveTransform(hull, np.linalg.inv(H)).reshape(-1, 2)
+    except (cv2.error, np.linalg.LinAlgError):
+        return None
 
 
 def polygon_mask(shape: tuple[int, int], corners: Points2, shrink: float) -> np.ndarray:
