@@ -311,11 +311,11 @@ class _TrackFitter:
             self._attempts.clear()
         return handle_from_constraint(inp.positions, candidates, plausible, noise=seg_noise)
 
-    def accepted(self, a0: int, b0: int) -> tuple[int, int, np.ndarray] | None:
+    def accepted(self, a0: int, b0: int) -> tuple[int, int, np.ndarray, str] | None:
         """The final fit of the handling phase ``[a0, b0)`` (:meth:`attempt`): the span it was
         fitted to (trimmed at its ends) and the joint coordinate of its best plausible kind in
-        metres of hand travel (interpolated between inliers at outliers).  None when no kind
-        is plausible, when the hand goes on along the kind's motion after the span
+        metres of hand travel (interpolated between inliers at outliers), and that kind.  None
+        when no kind is plausible, when the hand goes on along the kind's motion after the span
         (:meth:`_continues`), or when the kind's travel is less than
         :data:`~imfurn.model.segmentation.MIN_EFFICIENCY` of the hand's path
         (:func:`~imfurn.model.segmentation.moved_along`)."""
@@ -325,7 +325,8 @@ class _TrackFitter:
             return None
         q, inl = _travel(best)
         idx = np.arange(len(q))
-        return found.start, found.stop, np.interp(idx, idx[inl], q[inl])  # outliers bridged
+        bridged = np.interp(idx, idx[inl], q[inl])  # outliers bridged
+        return found.start, found.stop, bridged, best.kind
 
     def _guard(self, found: _Attempt, sf: ScoredFit, *, final: bool = False) -> str | None:
         """Why the plausible fit ``sf`` of a stretch from grasp to release is still no handling

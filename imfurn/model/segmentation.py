@@ -201,7 +201,7 @@ PHASE_TRIM_FRACTION = 0.1
 def handle_from_phases(
     positions: np.ndarray,
     up: np.ndarray,
-    accept: Callable[[int, int], tuple[int, int, np.ndarray] | None],
+    accept: Callable[[int, int], tuple[int, int, np.ndarray, str] | None],
     approach: np.ndarray | None = None,
     grasp: int | None = None,
 ) -> tuple[int, int] | None:
@@ -213,7 +213,8 @@ def handle_from_phases(
     release pause (:func:`release_candidates`): the last pause before the return, or one at
     most :data:`RELEASE_SLACK` of path before it that the hand only backed off from; the
     latest of those for which ``accept(start, stop)`` (every kind's final fit) returns
-    ``(start, stop, q)`` (the span as fitted, q in metres of hand travel).  Never an earlier
+    ``(start, stop, q, kind)`` (the span as fitted, q in metres of hand travel, the kind that
+    explains it).  Never an earlier
     pause: what the hand did after it, holding the handle, a kind must explain too.  A drawer's
     retreat goes on along its line: only the pause tells them apart.  When no stretch fits,
     the whole stretch is returned, so that every kind says why.  Positions (N, 3), ``up`` and
@@ -269,7 +270,7 @@ def _release_group(S: np.ndarray, ends: list[int], last: int, pauses: set[int]) 
 def _first_accepted(
     group: list[int],
     start: int,
-    accept: Callable[[int, int], tuple[int, int, np.ndarray] | None],
+    accept: Callable[[int, int], tuple[int, int, np.ndarray, str] | None],
     still: np.ndarray,
     light: np.ndarray,
     paused: int | None = None,
@@ -284,14 +285,19 @@ def _first_accepted(
         found = accept(start, e)
         if found is None:
             continue
-        s1, e1, q = found
+        s1, e1, q, kind = found
         earlier = group[i - 1] if i > 0 else paused
         before = slice(0, max(earlier - s1, 0)) if earlier is not None else slice(0, 0)
         if earlier is not None and not moved_along(q[before], light[s1:e1][before], net=True):
             continue  # the fit owes its travel to the backing off after the earlier pause
         for c in group[:i]:  # the hand let go at the earliest pause it then backed off from
             k = min(max(c - s1, 1), len(q)) - 1
-            if abs(float(q[-1] - q[k])) <= RETREAT and accept(start, c) is not None:
+            if abs(float(q[-1] - q[k])) > RETREAT:
+                continue
+            cut = accept(start, c)
+            # the same motion up to its release: a stretch that only another kind explains
+            # once cut back was not backed off from, it went on along this kind's motion
+            if cut is not None and cut[3] == kind:
                 return start, c
         s2, e2 = trim_release(q, 0, len(q), still[s1:e1])
         if (s2, e2) != (0, len(q)) and accept(s1 + s2, s1 + e2) is not None:
