@@ -240,3 +240,15 @@ def test_a_door_swings_one_way_from_the_grasp():
     )
     assert fit.residuals[:-1].max() < 0.02
     assert fit.residuals[-1] == pytest.approx(2 * r * np.sin(0.25), abs=0.01)
+
+
+def test_a_door_that_pauses_in_its_swing_is_not_a_drawer_released_at_the_pause(built_ins):
+    """Track 31 of ``bench/bench_fit.py``'s door tracks: the hand pauses 11 cm before the end
+    of the swing, then goes on along the arc.  Cut back to that pause the stretch is a drawer;
+    it is cut back only when the same kind explains it there."""
+    rng = np.random.default_rng([0, 2])
+    for _ in range(32):
+        st = synthetic_track("rotating_door", rng)
+    an = imfurn.analyse_track(st.positions, times=st.times, registry=built_ins)
+    assert an.articulation.kind == "rotating_door"
+    assert abs(an.phases.handle[1] - st.phases.handle[1]) <= 2
