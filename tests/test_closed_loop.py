@@ -146,9 +146,35 @@ def test_the_estimate_recovers_a_hinge_20_mm_off_and_keeps_the_prior_on_a_short_
     for s in np.linspace(0.02, 1.4, 400):
         est.add(at(s) + rng.normal(0.0, 0.001, 3))
         est.refit()
-    assert hinge_error() < 0.004
-    assert est.opening(at(1.0)) == pytest.approx(1.0, abs=0.01)
+    # the sensing may bend the whole path by PriorSpread.bow (3 mm): the hinge is known to
+    # a few millimetres, not better, however long the arc
+    assert hinge_error() < 0.007
+    assert est.opening(at(1.0)) == pytest.approx(1.0, abs=0.015)
     assert est.residual_rms < 0.002
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_bent_arc_does_not_pull_the_hinge_towards_the_hand(seed: int) -> None:
+    # the sensed arc bulges 2.5 mm outwards in its middle (the odometry's heading wobbling):
+    # a circle through it has its hinge ~40 mm nearer the hand and its angle runs 10-12 %
+    # ahead of the door's, unless the estimate knows the whole path may bend that much (then
+    # 8-16 mm and 2-4 %)
+    rng = np.random.default_rng(seed)
+    u, R, S = np.array([0.0, 0.0, 1.0]), 0.4, 0.65
+
+    def at(s: float) -> np.ndarray:
+        return np.array([R * math.cos(s), R * math.sin(s), 0.8])
+
+    prior = np.array([0.006, -0.005, 0.0])  # the model's hinge, 8 mm off
+    est = OnlineArticulation("revolute", u, prior, at(0.0), PriorSpread())
+    for s in np.linspace(0.0, S, 300):
+        bulge = 0.0025 * math.sin(math.pi * s / S) * np.array([math.cos(s), math.sin(s), 0.0])
+        est.add(at(s) + bulge + rng.normal(0.0, 0.001, 3))
+        est.refit()
+    d = est.origin
+    assert float(np.linalg.norm(d - (d @ u) * u)) < 0.025
+    assert est.opening(at(S)) == pytest.approx(S, abs=0.035)
+    assert est.residual_rms < 0.002  # the bend is no sign of another motion
 
 
 def test_a_bad_prior_is_refused() -> None:

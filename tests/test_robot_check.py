@@ -105,3 +105,13 @@ def test_the_figure_is_written(tmp_path: Path) -> None:
     assert main(["robot", "check", str(BUNDLED), "--out", str(out)]) == 0
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and 10_000 < len(data) < 200_000
+
+
+@ERD
+def test_a_head_joint_the_camera_does_not_hang_from_is_named(tmp_path: Path) -> None:
+    path = _spec_file(
+        tmp_path, REPO / "robots" / "tiago.json", head_joints={"hand_thumb_joint": [0.0, 0.5]}
+    )
+    assert _codes(path) == ["head_joints"]
+    finding = check_robot(MobileManipulator(RobotSpec.load(path))).findings[0]
+    assert "hand_thumb_joint" in finding.message and "head_1_joint" not in finding.message

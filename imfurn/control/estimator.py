@@ -35,14 +35,20 @@ class PriorSpread:
 
     ``axis`` (rad): the axis direction; ``origin`` (m): a hinge line's position across its
     axis; ``sensing`` (m): the hand position's noise (encoders and odometry); ``offset`` (m):
-    a straight path's offset from the sensed grasp point.  Defaults: the teaching's typical
-    errors (``docs/benchmarks.md``: a drawer's axis 1-3 deg, a hinge 5-30 mm off).
+    a straight path's offset from the sensed grasp point; ``bow`` (m):
+    how far the sensed path may bend as a whole (the odometry's heading wobbles by tenths of
+    a degree, metres from the hand): a hinge's radius shows only in the bend of its arc (2 cm
+    over 0.65 rad at 0.4 m), so the data tell it no better than a bend of ``bow`` allows,
+    however many points they hold.  Defaults: the
+    teaching's typical errors (``docs/benchmarks.md``: a drawer's axis 1-3 deg, a hinge 5-30
+    mm off).
     """
 
     axis: float = math.radians(3.0)
     origin: float = 0.02
     sensing: float = 0.003
     offset: float = 0.002
+    bow: float = 0.003
 
 
 def _basis(u: Vec3) -> FloatArray:
@@ -117,35 +123,40 @@ class OnlineArticulation:
         P = np.asarray(self.points[1:])
         if len(P) < 3:
             return
+        w = np.full(len(P), 1.0 / self.spread.sensing**2)  # per point
         for _ in range(iterations):
             if self.revolute:
-                self.theta = self._revolute_step(P)
+                self.theta = self._revolute_step(P, w)
             else:
-                self.theta = self._prismatic_solve(P)
+                self.theta = self._prismatic_solve(P, w)
         self._update()
-        self.residual_rms = float(np.sqrt(np.mean(self._residuals(P, self.theta) ** 2)))
+        r = self._residuals(P, self.theta)
+        if self.revolute:  # what the sensing's bend explains is no sign of another motion
+            wu, c, u = self._bow(P, self._jacobian(P, self.theta, r), np.r_[w, w])
+            r = r - u * (float(wu @ r) / c)
+        self.residual_rms = float(np.sqrt(np.mean(r**2)))
 
     def _prior_weights(self) -> FloatArray:
         sp = self.spread
         second = sp.origin if self.revolute else sp.offset
         return 1.0 / np.array([sp.axis, sp.axis, second, second]) ** 2
 
-    def _prismatic_solve(self, P: FloatArray) -> FloatArray:
-        """The straight path's tilt and offset: linear least squares about the prior (the
-        residual of ``d`` across the axis is ``B^T d - offset - (a0 . d) tilt``)."""
+    def _prismatic_solve(self, P: FloatArray, w: FloatArray) -> FloatArray:
+        """The straight path's tilt and offset: weighted linear least squares about the prior
+        (the residual of ``d`` across the axis is ``B^T d - offset - (a0 . d) tilt``; ``w``
+        the points' weights, 1/m^2)."""
         d = P - self.start
         y = d @ self.B  # (n, 2)
         t = d @ self.a0  # (n,)
-        w = 1.0 / self.spread.sensing**2
         A = np.zeros((4, 4))
         b = np.zeros(4)
-        stt, st = float(t @ t), float(t.sum())
+        stt, st = float(w @ t**2), float(w @ t)
         A[:2, :2] = stt * np.eye(2)
         A[:2, 2:] = A[2:, :2] = st * np.eye(2)
-        A[2:, 2:] = len(t) * np.eye(2)
-        b[:2], b[2:] = t @ y, y.sum(axis=0)
-        A = w * A + np.diag(self._prior_weights())
-        return np.linalg.solve(A, w * b)
+        A[2:, 2:] = float(w.sum()) * np.eye(2)
+        b[:2], b[2:] = (w * t) @ y, w @ y
+        A = A + np.diag(self._prior_weights())
+        return np.linalg.solve(A, b)
 
     def _residuals(self, P: FloatArray, theta: FloatArray) -> FloatArray:
         """The data's residuals (m) from the path of the parameters ``theta``."""
@@ -163,31 +174,67 @@ class OnlineArticulation:
         axial = h - ws @ a
         return np.concatenate([radial, axial])
 
-    def _cost(self, P: FloatArray, theta: FloatArray) -> float:
+    def _cost(
+        self, P: FloatArray, theta: FloatArray, w: FloatArray, bow: tuple[FloatArray, float]
+    ) -> float:
         r = self._residuals(P, theta)
-        return float(r @ r) / self.spread.sensing**2 + float(self._prior_weights() @ theta**2)
+        wu, c = bow
+        return float(w @ r**2) - float(wu @ r) ** 2 / c + float(self._prior_weights() @ theta**2)
 
-    def _revolute_step(self, P: FloatArray) -> FloatArray:
-        """One Levenberg-Marquardt step on the hinge's tilt and position (forward differences):
-        the short arcs of the first centimetres leave the circle's plane and radius weakly
-        determined, so a step is only taken when it lowers the posterior cost."""
-        th = self.theta
-        r0 = self._residuals(P, th)
+    def _jacobian(self, P: FloatArray, th: FloatArray, r0: FloatArray) -> FloatArray:
+        """d residuals / d parameters at ``th`` (forward differences; ``r0`` the residuals)."""
         eps = 1e-7
         J = np.empty((r0.size, 4))
         for k in range(4):
             e = th.copy()
             e[k] += eps
             J[:, k] = (self._residuals(P, e) - r0) / eps
-        w = 1.0 / self.spread.sensing**2
+        return J
+
+    def _bow(
+        self, P: FloatArray, J: FloatArray, w: FloatArray
+    ) -> tuple[FloatArray, float, FloatArray]:
+        """The sensing's bend as a rank-one error: ``bow`` (m) times the pattern ``u`` the
+        residuals take when the hinge moves towards the middle of the sensed arc (scaled to
+        1 m at its largest).  Returns ``(w u, c, u)`` with ``c = 1/bow^2 + u' w u``: the
+        residuals' weight matrix is then ``diag(w) - (w u)(w u)' / c``."""
+        a = self.axis
+
+        def across(v: Vec3) -> Vec3:  # the part of v across the axis, unit length
+            v = v - (v @ a) * a
+            return v / max(float(np.linalg.norm(v)), 1e-12)
+
+        # the middle of the arc by angle (halfway from the grasp to the last point), so that
+        # thinning the kept points does not move it
+        mid = across(self.start - self.origin) + across(P[-1] - self.origin)
+        n = float(np.linalg.norm(mid))
+        u = J[:, 2:] @ (self.B.T @ (mid / max(n, 1e-9)))
+        scale = float(np.max(np.abs(u[: len(P)])))
+        if n < 1e-6 or scale < 1e-12:
+            return np.zeros_like(w), 1.0, np.zeros_like(w)
+        u = u / scale
+        wu = w * u
+        return wu, 1.0 / self.spread.bow**2 + float(u @ wu), u
+
+    def _revolute_step(self, P: FloatArray, w_pt: FloatArray) -> FloatArray:
+        """One Levenberg-Marquardt step on the hinge's tilt and position (forward differences):
+        the short arcs of the first centimetres leave the circle's plane and radius weakly
+        determined, so a step is only taken when it lowers the posterior cost."""
+        th = self.theta
+        r0 = self._residuals(P, th)
+        J = self._jacobian(P, th, r0)
+        w = np.concatenate([w_pt, w_pt])  # the radial, then the axial residuals
+        wu, c, _ = self._bow(P, J, w)
+        bow = (wu, c)
+        Jwu = J.T @ wu
         pw = self._prior_weights()
-        H = w * (J.T @ J) + np.diag(pw)
-        g = w * (J.T @ r0) + pw * th
-        c0 = float(r0 @ r0) * w + float(pw @ th**2)
+        H = (J.T * w) @ J - np.outer(Jwu, Jwu) / c + np.diag(pw)
+        g = (J.T * w) @ r0 - Jwu * float(wu @ r0) / c + pw * th
+        c0 = float(w @ r0**2) - float(wu @ r0) ** 2 / c + float(pw @ th**2)
         lam = self._lam
         for _ in range(6):
             step = np.linalg.solve(H + lam * np.diag(np.diag(H)), -g)
-            if self._cost(P, th + step) < c0:
+            if self._cost(P, th + step, w, bow) < c0:
                 self._lam = max(lam / 3.0, 1e-4)
                 return th + step
             lam *= 4.0

@@ -43,9 +43,13 @@ class LoopSettings:
     ``hand_speed``: the held point's speed along the path; ``lead_frac``: the share of the
     grip's force limit the command may lead the sensed hand by; ``slow_frac`` / ``stop_frac``:
     the sensed force (share of the limit) where the command starts to slow and where the
-    loop stops; ``residual_tol``: the rms (m) of the sensed path from the refit above which
-    the furniture does not move as the model's joint; ``stall_time``: how long (s) the opening
-    may not progress while the command pulls at its lead limit; ``offset_gain``: the low-pass
+    loop stops; ``force_gain``: the low-pass gain (per control step) of the sensed force the
+    slowing and the stops read (the impedance's estimate ``K (x_cmd - x_meas)`` carries the
+    encoders' noise times ``K``: 1-2 N rms on a 7-joint arm at 2000 N/m, against a margin of
+    2 N between the stop and the grip's limit); ``residual_tol``: the rms (m) of the sensed
+    path from the refit above which the furniture does not move as the model's joint;
+    ``stall_time``: how long (s) the opening may not progress while the command pulls at its
+    lead limit; ``offset_gain``: the low-pass
     gain of the sensed hand's offset from the refit; ``substeps``: the most arm steps per
     control step; ``posture_gain``: the arm's null-space pull towards the plan's posture (per
     step); ``max_joint_step``: the largest joint step (rad) of one arm step.
@@ -56,6 +60,7 @@ class LoopSettings:
     lead_frac: float = 0.85
     slow_frac: float = 0.6
     stop_frac: float = 0.9
+    force_gain: float = 0.3
     residual_tol: float = 0.003
     stall_time: float = 1.0
     offset_gain: float = 0.3
@@ -154,6 +159,7 @@ class OpeningController:
         self._check_conventions(p0, M[:3, :3] @ p0 + M[:3, 3])
         self.s_cmd, self.offset, self.rot_offset = 0.0, np.zeros(3), np.eye(3)
         self.best_s, self.best_t, self.t = 0.0, 0.0, 0.0
+        self.force = np.asarray(sensed.force, dtype=np.float64).copy()
         self.art = self.art0
 
     @staticmethod
@@ -191,6 +197,7 @@ class OpeningController:
         c, cfg = self.compliance, self.cfg
         self.t += cfg.dt
         p = np.asarray(sensed.T_world_hand, dtype=np.float64)[:3, 3]
+        self.force += cfg.force_gain * (np.asarray(sensed.force, dtype=np.float64) - self.force)
         if self.est.add(p):
             self.est.refit()
             self._refit_articulation()
@@ -199,7 +206,7 @@ class OpeningController:
         if stop is not None:
             return StepResult(self.q.copy(), s_hat, self.s_cmd, *stop)
         lever = 1.0 if not self.revolute else max(self.est.radius(), 0.05)
-        f = float(np.linalg.norm(sensed.force))
+        f = float(np.linalg.norm(self.force))
         slow = np.clip(
             (cfg.stop_frac * 0.95 * c.grip_force - f)
             / ((cfg.stop_frac * 0.95 - cfg.slow_frac) * c.grip_force),
@@ -233,7 +240,7 @@ class OpeningController:
         assert self.est is not None
         if s_hat >= self.go_to - 1e-4:
             return "opened", f"opened to {s_hat:.3f} of {self.goal:.3f}"
-        f = float(np.linalg.norm(sensed.force))
+        f = float(np.linalg.norm(self.force))  # low-passed: see LoopSettings.force_gain
         tau = float(np.linalg.norm(sensed.torque))
         if s_hat >= self.goal - 1e-4 and f > cfg.slow_frac * c.grip_force:
             return "opened", f"opened to {s_hat:.3f} of {self.goal:.3f}, against its end stop"

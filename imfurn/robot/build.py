@@ -153,6 +153,7 @@ def build_arm_model(spec: RobotSpec) -> ArmModel:
         raise RobotError(f"{spec.source}: field 'urdf': cannot load {path}: {exc}") from exc
     joints = _JointLookup(full, spec.source, path)
     joints.check_arm_and_gripper(spec)
+    joints.check_head(spec)
     q_ref = _locked_configuration(joints, spec)
     arm = set(spec.arm_joints)
     to_lock = [jid for jid in range(1, full.njoints) if full.names[jid] not in arm]
@@ -202,6 +203,24 @@ class _JointLookup:
             )
         for name in spec.gripper_joints:
             self.joint(name, "gripper_joints")
+
+    def check_head(self, spec: RobotSpec) -> None:
+        """Every head joint a revolute or prismatic joint of the URDF, its range inside the
+        URDF's limits."""
+        full = self.full
+        for name, (lo, hi) in spec.head_joints.items():
+            j = self.joint(name, "head_joints")
+            if j.nq != 1:
+                raise RobotError(
+                    f"{self.source}: field 'head_joints': joint {name!r} is a "
+                    f"{urdf_joint_type(j)} joint; a head joint must be revolute or prismatic"
+                )
+            ulo, uhi = full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q]
+            if lo < ulo - 1e-9 or hi > uhi + 1e-9:
+                raise RobotError(
+                    f"{self.source}: field 'head_joints': {name!r} range [{lo:g}, {hi:g}] leaves "
+                    f"the URDF's limits [{ulo:g}, {uhi:g}]"
+                )
 
 
 def _locked_configuration(joints: _JointLookup, spec: RobotSpec) -> FloatArray:

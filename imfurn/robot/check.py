@@ -10,6 +10,8 @@ unknown names are :class:`~imfurn.errors.RobotError` before this runs).  Out: a
 * ``hand_x`` -- the fingers (``gripper_joints``) do not close along the hand's x;
 * ``camera_view`` -- from home the camera does not see a board at grasp height in front of the
   robot (:func:`check_board`), with the locked joints that could tilt it;
+* ``head_joints`` -- a joint the spec names in ``head_joints`` does not move the camera (it is
+  not between the base and the camera frame);
 * ``self_collision`` -- the home posture is in self-collision (the URDF's collision shapes,
   pairs the SRDF disables or adjacent links left out);
 * ``home_reach`` -- home holds the hand stretched out or far beyond the base's footprint.
@@ -103,6 +105,7 @@ def check_robot(robot: MobileManipulator, intrinsics: CameraIntrinsics | None = 
     view = _camera_view(robot, home, intrinsics or CameraIntrinsics())
     if view is not None:
         out.findings.append(view)
+    out.findings += _head_joints(robot)
     pairs = self_collisions(robot, home)
     if pairs:
         shown = ", ".join(f"{a} vs {b}" for a, b in pairs[:4])
@@ -245,8 +248,26 @@ def _camera_view(robot: MobileManipulator, home: FloatArray, k: CameraIntrinsics
     )
 
 
-def _locked_revolute_above(robot: MobileManipulator, frame: str) -> list[str]:
-    """The locked revolute joints between the base and ``frame`` (a head's pan and tilt)."""
+def _head_joints(robot: MobileManipulator) -> list[Finding]:
+    """``head_joints`` that the camera does not hang from (turning them would not turn it)."""
+    names = robot.spec.head_joints
+    if not names:
+        return []
+    above = set(_locked_above(robot, robot.camera_frame)) if robot.camera_frame else set()
+    return [
+        Finding(
+            "head_joints",
+            f"head joint {name!r} does not move the camera "
+            f"{robot.camera_frame or '(none named)'!r}: it is not between the base and the "
+            "camera frame, so turning it cannot bring the furniture into view",
+        )
+        for name in names
+        if name not in above
+    ]
+
+
+def _locked_above(robot: MobileManipulator, frame: str) -> list[str]:
+    """Every locked joint between the base and ``frame``, nearest the frame first."""
     full = robot.full_model
     if not full.existFrame(frame):  # an extra frame: use its parent's chain
         frame = robot.spec.extra_frames[frame].parent
@@ -256,10 +277,20 @@ def _locked_revolute_above(robot: MobileManipulator, frame: str) -> list[str]:
     names = []
     arm = set(robot.arm_joint_names)
     while jid > 0:
-        if full.names[jid] not in arm and urdf_joint_type(full.joints[jid]) == "revolute":
+        if full.names[jid] not in arm:
             names.append(full.names[jid])
         jid = full.parents[jid]
     return names
+
+
+def _locked_revolute_above(robot: MobileManipulator, frame: str) -> list[str]:
+    """The locked revolute joints between the base and ``frame`` (a head's pan and tilt)."""
+    full = robot.full_model
+    return [
+        n
+        for n in _locked_above(robot, frame)
+        if urdf_joint_type(full.joints[full.getJointId(n)]) == "revolute"
+    ]
 
 
 def self_collisions(robot: MobileManipulator, theta: FloatArray) -> list[tuple[str, str]]:

@@ -92,7 +92,11 @@ class RobotSpec(BaseModel):
 
     Every joint of the URDF that is not in ``arm_joints`` is locked: at its value in
     ``locked_joints`` when given, else at its neutral value (0 for revolute and prismatic
-    joints).  Names are checked against the URDF by :class:`MobileManipulator`.
+    joints).  ``head_joints`` (optional) names the locked joints that point the camera and
+    the range each may be set in: where the robot looks (a session's teaching, the pre-grasp
+    look) it may lock them elsewhere in that range (:meth:`with_head`,
+    :class:`~imfurn.robot.gaze.HeadGaze`); without them the camera looks as the spec locks it.
+    Names are checked against the URDF by :class:`MobileManipulator`.
     """
 
     # every number finite: an infinite footprint or a NaN locked joint is a broken spec
@@ -141,6 +145,13 @@ class RobotSpec(BaseModel):
         default_factory=Compliance,
         description="The hand's Cartesian impedance and the grip's limits (closed-loop opening).",
     )
+    head_joints: dict[str, tuple[float, float]] = Field(
+        default_factory=dict,
+        description="Joints that point the camera (a head's pan and tilt), name -> the "
+        "(lower, upper) range (rad or m) they may be set in.  They stay locked in the "
+        "kinematic model, at their locked_joints value (the default gaze); a session may lock "
+        "them elsewhere in the range to keep the furniture in view (see with_head).",
+    )
 
     _base_dir: Path | None = PrivateAttr(default=None)
     _source: str | None = PrivateAttr(default=None)
@@ -163,12 +174,23 @@ class RobotSpec(BaseModel):
                 raise ValueError(f"joint {name!r}: need finite lower < upper, got [{lo}, {hi}]")
         return limits
 
+    @field_validator("head_joints")
+    @classmethod
+    def _ordered_head(
+        cls, ranges: dict[str, tuple[float, float]]
+    ) -> dict[str, tuple[float, float]]:
+        for name, (lo, hi) in ranges.items():
+            if not lo < hi:
+                raise ValueError(f"joint {name!r}: need lower < upper, got [{lo}, {hi}]")
+        return ranges
+
     @model_validator(mode="after")
     def _consistent(self) -> RobotSpec:
         arm = set(self.arm_joints)
         for field, names in (
             ("locked_joints", self.locked_joints),
             ("gripper_joints", self.gripper_joints),
+            ("head_joints", self.head_joints),
         ):
             both = sorted(arm.intersection(names))
             if both:
@@ -177,6 +199,15 @@ class RobotSpec(BaseModel):
             unknown = sorted(set(names) - arm)
             if unknown:
                 raise ValueError(f"{field}: {unknown} are not in arm_joints")
+        fingers = sorted(set(self.gripper_joints).intersection(self.head_joints))
+        if fingers:
+            raise ValueError(f"head_joints: {fingers} are gripper joints")
+        for name, (lo, hi) in self.head_joints.items():
+            v = self.locked_joints.get(name, 0.0)
+            if not lo <= v <= hi:
+                raise ValueError(
+                    f"head_joints: {name!r} is locked at {v:g}, outside its range [{lo:g}, {hi:g}]"
+                )
         return self
 
     # -- construction ------------------------------------------------------------------------
@@ -279,6 +310,35 @@ class RobotSpec(BaseModel):
                 f"{MAX_URDF_BYTES} allowed"
             )
         return path
+
+    def head_posture(self) -> dict[str, float]:
+        """The default gaze: each of ``head_joints`` at its ``locked_joints`` value (else 0)."""
+        return {n: float(self.locked_joints.get(n, 0.0)) for n in self.head_joints}
+
+    def with_head(self, posture: Mapping[str, float]) -> RobotSpec:
+        """A copy whose ``head_joints`` are locked at ``posture`` (joint name -> value; joints
+        left out keep their value): the robot as it looked during one session.  Raises
+        :class:`~imfurn.errors.RobotError` for a joint that is not a head joint or a value
+        outside its range."""
+        locked = dict(self.locked_joints)
+        for name, value in posture.items():
+            rng = self.head_joints.get(name)
+            if rng is None:
+                raise RobotError(
+                    f"{self.source}: {name!r} is not one of the head joints "
+                    f"{sorted(self.head_joints)}"
+                )
+            v = float(value)
+            if not (math.isfinite(v) and rng[0] - 1e-9 <= v <= rng[1] + 1e-9):
+                raise RobotError(
+                    f"{self.source}: head joint {name!r} = {value} is outside its range "
+                    f"[{rng[0]:g}, {rng[1]:g}]"
+                )
+            locked[name] = min(max(v, rng[0]), rng[1])
+        out = self.model_copy(update={"locked_joints": locked})
+        out._base_dir = self._base_dir
+        out._source = self._source
+        return out
 
     def resolved(self) -> RobotSpec:
         """A copy whose relative ``urdf`` is made absolute (prefixed paths are kept), so the

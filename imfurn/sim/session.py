@@ -26,6 +26,7 @@ from imfurn.limits import MAX_SEED
 from imfurn.models import Articulation, BoardGeometry, KindInfo, TeachLog
 from imfurn.plugin.registry import KindRegistry, default_registry
 from imfurn.robot import MobileManipulator, RobotSpec, bundled_robot_spec
+from imfurn.robot.gaze import HeadGaze, Posture
 from imfurn.sim.furniture import Furniture, FurnitureSpec
 from imfurn.sim.sensors import (
     Camera,
@@ -36,14 +37,14 @@ from imfurn.sim.sensors import (
     TiltingLaser,
 )
 from imfurn.sim.teacher import TeacherStyle, TeachTruth, Unreachable, simulate_teaching
-from imfurn.sim.teacher.view import in_image
 
 __all__ = ["SimTruth", "random_furniture", "simulate_session"]
 
 _ATTEMPTS = 12
 _TEXTURE_POOL = 8
-#: a random teaching that opened less than this fraction of the asked opening is redrawn
-_MIN_OPENED = 0.3
+#: a random teaching that opened less than this fraction of the asked opening is redrawn;
+#: pixels to spare around the closed board in the first image
+_MIN_OPENED, _VIEW_MARGIN = 0.3, 10.0
 
 
 @functools.lru_cache(maxsize=4)
@@ -363,13 +364,16 @@ def _robot_parts(
 
 @dataclass(frozen=True)
 class _Taught:
-    """A furniture and its teaching: spec, board, the simulated furniture, log and truth."""
+    """A furniture and its teaching: spec, board, the simulated furniture, log and truth, and
+    the robot as it was taught (its head at ``posture``, the spec's head joints only)."""
 
     spec: FurnitureSpec
     board: BoardGeometry
     furniture: Furniture
     log: TeachLog
     teach: TeachTruth
+    robot: MobileManipulator
+    posture: Posture
 
 
 @dataclass(frozen=True)
@@ -388,9 +392,10 @@ class _Job:
     ref: str
     k: CameraIntrinsics
 
-    def attempt(self, T_world_camera0: Pose | None) -> _Taught:
+    def attempt(self, gaze: HeadGaze | None) -> _Taught:
         """One furniture (the given one or a random one) and its teaching; Unreachable when
-        the camera does not see the random board or the teacher cannot (or hardly) open it."""
+        the camera does not see the random board at any head posture (``gaze``: the one nearest
+        the default gaze that sees it) or the teacher cannot (or hardly) open it."""
         reg, rng = self.reg, self.rng
         if self.furniture is None:
             spec, board, art = random_furniture(self.kind, rng, registry=reg, variant=self.variant)
@@ -405,11 +410,16 @@ class _Job:
             target = float(self.opening)
         else:
             target = q_hi * float(rng.uniform(0.45, 0.85))
-        if self.furniture is None and T_world_camera0 is not None:
-            if not in_image(self.k, T_world_camera0, furn.board_corners_world(0.0), 10.0):
+        model, posture = self.model, self.model.spec.head_posture()
+        if gaze is not None:
+            q_start = model.configuration(0.0, 0.0, 0.0)
+            seen = gaze.aim_at(q_start, furn.board_corners_world(0.0), self.k, _VIEW_MARGIN)
+            if seen is None and self.furniture is None:
                 raise Unreachable("the camera does not see the whole board")
+            if seen is not None:  # a given furniture out of view is taught as it is
+                posture, model = seen, gaze.robot(seen)
         log, teach = simulate_teaching(
-            self.model,
+            model,
             furn,
             art,
             opening=min(target, q_hi),
@@ -425,18 +435,17 @@ class _Job:
                 f"the teacher opened only {teach.opening / teach.requested_opening:.0%} of "
                 "the asked opening"
             )
-        return _Taught(spec, board, furn, log, teach)
+        return _Taught(spec, board, furn, log, teach, model, posture)
 
     def teach(self) -> _Taught:
         """The teaching of the given furniture, or of the first of up to ``_ATTEMPTS`` random
         ones the robot can be taught to open."""
         model = self.model
-        q_start = model.configuration(0.0, 0.0, 0.0)
-        T_cam0 = model.camera_pose(q_start) if model.camera_frame else None
+        gaze = HeadGaze(model) if model.camera_frame else None
         last_exc: Exception | None = None
         for _ in range(_ATTEMPTS if self.furniture is None else 1):
             try:
-                return self.attempt(T_cam0)
+                return self.attempt(gaze)
             except Unreachable as exc:
                 if self.furniture is not None:
                     raise
@@ -533,7 +542,8 @@ def simulate_session(
     one for a given furniture), ``opening`` the joint coordinate to open to (m or rad; default
     45–85 % of the joint range), ``second_scan`` whether the laser scans again where teaching
     ended (``scan_after``; without it the model keeps the odometry as recorded).  The same
-    ``seed`` gives the same session.
+    ``seed`` gives the same session.  A robot with ``head_joints`` turns its head to see the
+    board; the embedded spec locks it there (``metadata["head"]``), see docs/robots.md.
 
     Returns the :class:`~imfurn.io.session.TeachSession` (what the robot recorded: log,
     ``scan.npy`` points in the LASER frame at sample 0, ``before`` image at sample 0, ``after``
@@ -548,7 +558,9 @@ def simulate_session(
     rng = np.random.default_rng(seed)
     k = intrinsics or CameraIntrinsics()
     taught = _Job(kind, furniture, variant, opening, style, reg, info, rng, model, ref, k).teach()
-    cap = _capture(model, taught, k, render, rng, second_scan)
+    cap = _capture(taught.robot, taught, k, render, rng, second_scan)
+    if taught.robot is not model:  # the head turned: the spec records where it looked
+        embed = taught.robot.spec.resolved()
     log, variant_used = taught.log, taught.board.variant
     session = TeachSession.create(
         log=log,
@@ -566,6 +578,7 @@ def simulate_session(
             "simulated": True,
             "seed": int(seed),
             "variant": variant_used,
+            **({"head": taught.posture} if taught.posture else {}),
             "scanner": {
                 "tilt_deg": [cap.laser.tilt_min_deg, cap.laser.tilt_max_deg],
                 "lines": cap.laser.n_lines,
