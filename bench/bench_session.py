@@ -320,12 +320,13 @@ def main() -> None:
             cal = "cal_axis" if kind != "rotating_door" else "cal_hinge"
             dirs = tail(ok, "dir", ".2f") if kind != "rotating_door" else "-"
             fixed = pre in ("", "base_")
+            in_ms = [{**r, "model": 1000.0 * r["model"]} for r in ok if "model" in r]
             print(
                 f"| {kind} | {label} | {dirs} | "
                 f"{tail(ok, 'hinge_w')} | {tail(ok, 'grasp_w')} | {share(ok, cal)} | "
                 f"{share(ok, 'cal_grasp')} | {share(ok, 'fix_ok') if fixed else '-'} | "
                 f"{tail(ok, 'fix_err', '.3f') if fixed else '-'} | "
-                f"{worse(rows, pre) if fixed else '-'} | {tail(ok, 'model', '.3f')} |"
+                f"{worse(rows, pre) if fixed else '-'} | {tail(in_ms, 'model', '.0f')} |"
             )
     print("\nSessions made worse by more than 1 mm / 0.1° (seed: figure as recorded -> fixed):\n")
     for kind, (_, rows) in results.items():
