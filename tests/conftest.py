@@ -9,7 +9,7 @@ import pytest
 
 from imfurn.planning.collision import RobotCollisionModel
 from imfurn.plugin.registry import reset_default_registry
-from imfurn.robot import MobileManipulator, bundled_robot_spec
+from imfurn.robot import MobileManipulator, bundled_robot_spec, example_robot_data_dir
 
 REPO = Path(__file__).resolve().parents[1]
 #: Real data is never copied into the repository: it is read from beside the checkout.
@@ -86,3 +86,13 @@ def store_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     if request.param == "sqlite":
         return str(tmp_path / "models.db")
     return request.getfixturevalue("postgres").fresh_url()
+
+
+@pytest.fixture(scope="session")
+def tiago() -> MobileManipulator:
+    """TIAGo from ``robots/tiago.json`` (skipped without example-robot-data)."""
+    if example_robot_data_dir() is None:
+        pytest.skip("example-robot-data is not installed")
+    return MobileManipulator.from_file(
+        Path(__file__).resolve().parents[1] / "robots" / "tiago.json"
+    )

@@ -82,13 +82,6 @@ def test_the_bundled_robot_looks_as_its_spec_says(robot: MobileManipulator) -> N
 # -- TIAGo's head ---------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def tiago() -> MobileManipulator:
-    if example_robot_data_dir() is None:
-        pytest.skip("example-robot-data is not installed")
-    return MobileManipulator.from_file(TIAGO_SPEC)
-
-
 @needs_erd
 def test_a_head_range_outside_the_urdf_is_a_robot_error() -> None:
     data = _tiago_data()

@@ -630,13 +630,6 @@ needs_erd = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(scope="module")
-def tiago() -> MobileManipulator:
-    if example_robot_data_dir() is None:
-        pytest.skip("example-robot-data is not installed")
-    return MobileManipulator.from_file(TIAGO_SPEC)
-
-
 @needs_erd
 def test_tiago_loads(tiago: MobileManipulator) -> None:
     assert tiago.n_arm == 7 and tiago.base == "diff_drive"
