@@ -93,6 +93,18 @@ def test_tiago_sessions_through_a_robot_spec_file(kind, tmp_path) -> None:
     check_model(build_model(loaded), truth, dir_deg=5.0, hinge_mm=30.0, grasp_mm=40.0)
 
 
+def test_cli_simulate_with_base_scans_then_model(tmp_path, capsys) -> None:
+    """The base laser's scans recorded by `imfurn simulate --base-scans` correct the heading,
+    and `imfurn model` says by how much and from how many scans."""
+    out = tmp_path / "s"
+    assert main(["simulate", "drawer", "--seed", "4", "--base-scans", "--out", str(out)]) == 0
+    assert (out / "base_scans.npy").exists()
+    capsys.readouterr()
+    assert main(["model", str(out)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("odometry"))
+    assert "by the base laser" in line and "scans matched" in line
+
+
 def test_cli_simulate_then_model(tmp_path, capsys) -> None:
     out = tmp_path / "s"
     assert main(["simulate", "sliding_door", "--seed", "2", "--out", str(out)]) == 0

@@ -30,6 +30,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default=None, help="RobotSpec file (default: the bundled robot)")
     p.add_argument("--out", default=None, help="bundle folder (default: session-KIND-SEED)")
     p.add_argument("--force", action="store_true", help="replace an existing bundle")
+    p.add_argument(
+        "--base-scans",
+        action="store_true",
+        help="record the base laser's level scans during teaching (the model's odometry fix)",
+    )
     p.set_defaults(handler=_simulate)
 
     p = sub.add_parser(
@@ -96,7 +101,9 @@ def _simulate(args: argparse.Namespace) -> int:
         overwrite=args.force,
         hint="pass --force to replace it",
     )
-    session, truth = simulate_session(args.kind, seed=args.seed, robot=args.robot)
+    session, truth = simulate_session(
+        args.kind, seed=args.seed, robot=args.robot, base_scans=args.base_scans
+    )
     session.save(out, overwrite=args.force)
     fig = teaching_figure(session, truth.teach.phases, out / "teaching.png")
     art = truth.articulation_world
@@ -113,7 +120,13 @@ def uncertainty_lines(model: IMModel) -> list[str]:
     """The model's 95 % half-widths and its odometry fix, as ``imfurn model`` prints them."""
     unc, out = model.uncertainty, []
     fix = model.provenance.get("odometry_fix") or {}
-    if fix.get("status") == "applied":
+    if fix.get("status") == "applied" and fix.get("source") == "base_scans":
+        lo, hi = fix["heading_deg"]
+        out.append(
+            f"odometry    heading corrected {lo:+.2f}° to {hi:+.2f}° by the base laser "
+            f"({fix.get('scans_used', 0)} of {fix.get('scans_tried', 0)} scans matched)"
+        )
+    elif fix.get("status") == "applied":
         out.append(f"odometry    heading corrected {fix['heading_deg']:+.2f}° by the second scan")
     elif fix.get("status") == "kept_odometry":
         out.append(f"odometry    as recorded: {fix.get('reason', '')}")
