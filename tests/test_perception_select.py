@@ -157,3 +157,22 @@ def test_an_obliquely_seen_board_needs_less_of_the_after_image():
     a = np.radians(70.0)
     D[:3, :3] = [[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]
     assert _view_factor(C, nrm, D, camera, I4)[0] == pytest.approx(np.cos(a) / 0.5)
+
+
+def test_a_board_opened_out_of_the_after_view_is_kept_by_the_before_image(sessions: dict) -> None:
+    """When the after camera does not see where any board holding the grasp went, the unmoved
+    contour in the before image and the grasp decide; without the before image nothing is."""
+    s, m, C = sessions["rotating_door"]
+    turn = np.eye(4)
+    c, sn = np.cos(np.radians(80.0)), np.sin(np.radians(80.0))
+    turn[:3, :3] = [[c, 0.0, sn], [0.0, 1.0, 0.0], [-sn, 0.0, c]]  # about the optical y axis
+    away = s.capture_pose("after") @ turn
+    T_before = s.capture_pose("before")
+    args = (C[None], m.articulation, m.articulation.q_range[1], s.after, s.camera.K, away)
+    grasp = m.grasp.T_furniture_hand[:3, 3]
+    sel = select_board(
+        *args, m.T_teach_furniture, grasp=grasp, before=s.before, T_ref_camera_before=T_before
+    )
+    assert sel.visible[0] < 0.5 and sel.match_before[0] > 0.6
+    assert sel.kept[0]
+    assert not select_board(*args, m.T_teach_furniture, grasp=grasp).kept[0]

@@ -82,6 +82,8 @@ KEEP_MATCH = 0.45  # a candidate is kept when its match reaches this ...
 OBLIQUE_COS = 0.5
 OBLIQUE_MIN = 0.5
 KEEP_GRASP = 0.5  # ... and its grasp support this
+#: kept by the before image alone when the after image does not see where the board went
+KEEP_BEFORE = 0.6
 GRASP_WEIGHT = 0.5
 NORMAL_WEIGHT = 0.1
 
@@ -301,6 +303,11 @@ def select_board(
     score = after_match.match + pre
     view = _view_factor(corners, normals, T_furniture_board, T_ref_camera, T_ref_furniture)
     kept = (after_match.match >= KEEP_MATCH * view) & (gs >= KEEP_GRASP)
+    holds = gs >= KEEP_GRASP
+    if before is not None and holds.any() and not (after_match.visible[holds] >= MIN_VISIBLE).any():
+        # the after camera does not see where any board holding the grasp went (it opened out
+        # of view): the unmoved contour in the before image and the grasp decide alone
+        kept = holds & (match_before >= KEEP_BEFORE)
     order = np.argsort(-score, kind="stable")
     return Selection(
         score=score,
