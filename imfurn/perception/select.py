@@ -236,6 +236,19 @@ class Selection:
     order: np.ndarray
 
 
+def _kept(
+    after: _AfterMatch, view: FloatArray, gs: FloatArray, match_before: FloatArray | None
+) -> BoolArray:
+    """The candidates kept: matched in the after image (against the view factor) and holding
+    the grasp; or, when the after camera does not see where any board holding the grasp went
+    (it opened out of view), those the before image matches (``match_before``, None without
+    the before image) that hold the grasp."""
+    holds = gs >= KEEP_GRASP
+    if match_before is not None and holds.any() and not (after.visible[holds] >= MIN_VISIBLE).any():
+        return holds & (match_before >= KEEP_BEFORE)
+    return (after.match >= KEEP_MATCH * view) & holds
+
+
 def select_board(
     corners_furniture: FloatArray,
     articulation: Articulation,
@@ -302,12 +315,7 @@ def select_board(
     after_match = _after_match(ef, uv, _most_promising(gs >= KEEP_GRASP, uv, pre))
     score = after_match.match + pre
     view = _view_factor(corners, normals, T_furniture_board, T_ref_camera, T_ref_furniture)
-    kept = (after_match.match >= KEEP_MATCH * view) & (gs >= KEEP_GRASP)
-    holds = gs >= KEEP_GRASP
-    if before is not None and holds.any() and not (after_match.visible[holds] >= MIN_VISIBLE).any():
-        # the after camera does not see where any board holding the grasp went (it opened out
-        # of view): the unmoved contour in the before image and the grasp decide alone
-        kept = holds & (match_before >= KEEP_BEFORE)
+    kept = _kept(after_match, view, gs, match_before if before is not None else None)
     order = np.argsort(-score, kind="stable")
     return Selection(
         score=score,
