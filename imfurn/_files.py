@@ -229,6 +229,17 @@ def image_size(path: str | Path, *, field: str | None = None) -> tuple[int, int]
     return int(w), int(h)
 
 
+def load_npy(path: str | Path, field: str) -> np.ndarray:
+    """The array of the ``.npy`` file ``path`` (no pickles); FormatError naming ``field`` when
+    it cannot be read.  Check its header first (:func:`npy_header`)."""
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise FormatError(
+            f"not a readable .npy array: {exc}", source=str(path), field=field
+        ) from exc
+
+
 def npy_header(path: str | Path, *, field: str | None = None) -> tuple[tuple[int, ...], np.dtype]:
     """``(shape, dtype)`` of the ``.npy`` file ``path`` from its header, checked against the
     file's size before any array is allocated; FormatError otherwise (an ``.npz`` archive or a

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from imfurn._files import check_regular_file, npy_header
+from imfurn._files import check_regular_file, load_npy, npy_header
 from imfurn.errors import FormatError
 from imfurn.io.session_format import with_suffix
 
@@ -139,12 +139,7 @@ def read_base_ranges(path: Path, ref: BaseScansRef) -> np.ndarray:
             source=str(path),
             field=field,
         )
-    try:
-        R = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise FormatError(
-            f"not a readable .npy array: {exc}", source=str(path), field=field
-        ) from exc
+    R = load_npy(path, field)
     try:
         return base_ranges_array(R, ref)
     except ValueError as exc:

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from pydantic import ValidationError
 
-from imfurn._files import check_regular_file, image_size, npy_header, read_json
+from imfurn._files import check_regular_file, image_size, load_npy, npy_header, read_json
 from imfurn.camera import CameraIntrinsics
 from imfurn.errors import FormatError, ImfurnError
 from imfurn.io.session_base_scans import read_base_ranges
@@ -268,10 +268,5 @@ def _read_npy_scan(path: Path, field: str = _SCAN_FIELD) -> np.ndarray:
             field=field,
         )
     _check_count(math.prod(shape[:-1]), path, shape, field)
-    try:
-        P = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise FormatError(
-            f"not a readable .npy array: {exc}", source=str(path), field=field
-        ) from exc
+    P = load_npy(path, field)
     return check_points(P, str(path))
